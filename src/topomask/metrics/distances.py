@@ -1,0 +1,200 @@
+"""Pairwise lane and traffic-element distances, as the OpenLane-V2 devkit defines them.
+
+Spec: ``../shared/specs/metrics.md`` §1 (devkit ``centerline/evaluation/distance.py``).
+
+* Chamfer: ``0.5 * (mean_p min_g |p - g| + mean_g min_p |g - p|)``, 3-D Euclidean between points;
+  a GT polyline whose first and last points are equal loses its last point first.
+* Fréchet: the discrete Fréchet distance (Eiter-Mannila coupling recurrence) between the two point
+  sequences in their given order.
+* Ego relaxation: every entry of GT row ``i`` is multiplied by ``max(0.5, 1 - 0.005 * d_i)``, with
+  ``d_i`` the smallest 3-D norm of GT ``i``'s points, computed in the GT points' own dtype as
+  ``scipy.spatial.distance.euclidean`` does.
+* The devkit fills the matrix with 1024 and computes Fréchet only where the relaxed Chamfer is
+  < 3 m; the same prefilter is applied here (it never changes a match at thresholds <= 3 m, and
+  it makes Fréchet the rare case). The Chamfer matrix of ``DET_l_ch`` (TopoBDA's definition) uses
+  the same 3 m mask, as the authors' ``evaluate_v11`` does.
+* IoU distance: ``1 - IoU`` of axis-aligned boxes ``[[x1, y1], [x2, y2]]`` in pixels, no +1 convention.
+
+Point-to-point distances are float64, as ``scipy.spatial.distance.cdist`` computes them, and the
+means use NumPy's pairwise summation order, so values agree with the devkit's bit for bit in practice.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+UNMATCHED_DISTANCE = 1024.0
+"""Fill value of pairs that are never computed (the devkit's)."""
+
+CHAMFER_PREFILTER_M = 3.0
+"""Relaxed Chamfer bound under which Fréchet is computed (the largest Fréchet threshold)."""
+
+
+@numba.njit(cache=True, inline="always")
+def _pairwise_sum(values: np.ndarray, n: int) -> float:
+    """NumPy's ``pairwise_sum`` for ``n <= 128`` (eight-way unrolled, then a sequential tail)."""
+    if n < 8:
+        total = 0.0
+        for k in range(n):
+            total += values[k]
+        return total
+    r0 = values[0]
+    r1 = values[1]
+    r2 = values[2]
+    r3 = values[3]
+    r4 = values[4]
+    r5 = values[5]
+    r6 = values[6]
+    r7 = values[7]
+    k = 8
+    while k < n - (n % 8):
+        r0 += values[k]
+        r1 += values[k + 1]
+        r2 += values[k + 2]
+        r3 += values[k + 3]
+        r4 += values[k + 4]
+        r5 += values[k + 5]
+        r6 += values[k + 6]
+        r7 += values[k + 7]
+        k += 8
+    total = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while k < n:
+        total += values[k]
+        k += 1
+    return total
+
+
+@numba.njit(cache=True)
+def _mean(values: np.ndarray, n: int) -> float:
+    if n <= 128:
+        return _pairwise_sum(values, n) / n
+    total = 0.0
+    for k in range(n):
+        total += values[k]
+    return total / n
+
+
+@numba.njit(cache=True)
+def _lane_matrices(
+    gt: np.ndarray,
+    gt_len: np.ndarray,
+    gt_chamfer_len: np.ndarray,
+    relax: np.ndarray,
+    pred: np.ndarray,
+    pred_len: np.ndarray,
+    chamfer_out: np.ndarray,
+    frechet_out: np.ndarray,
+) -> None:
+    kg = gt.shape[1]
+    kp = pred.shape[1]
+    dist = np.empty((kg, kp))
+    row_min = np.empty(kp)
+    col_min = np.empty(kg)
+    ca = np.empty((kg, kp))
+    for i in range(gt.shape[0]):
+        ng = gt_len[i]
+        nc = gt_chamfer_len[i]
+        for j in range(pred.shape[0]):
+            npd = pred_len[j]
+            for a in range(ng):
+                for b in range(npd):
+                    dx = pred[j, b, 0] - gt[i, a, 0]
+                    dy = pred[j, b, 1] - gt[i, a, 1]
+                    dz = pred[j, b, 2] - gt[i, a, 2]
+                    dist[a, b] = np.sqrt(dx * dx + dy * dy + dz * dz)
+            for b in range(npd):
+                m = np.inf
+                for a in range(nc):
+                    if dist[a, b] < m:
+                        m = dist[a, b]
+                row_min[b] = m
+            for a in range(nc):
+                m = np.inf
+                for b in range(npd):
+                    if dist[a, b] < m:
+                        m = dist[a, b]
+                col_min[a] = m
+            chamfer = (_mean(row_min, npd) + _mean(col_min, nc)) / 2 * relax[i]
+            if chamfer < CHAMFER_PREFILTER_M:
+                chamfer_out[i, j] = chamfer
+                # discrete Fréchet (similaritymeasures.frechet_dist recurrence), pred x gt order
+                for b in range(npd):
+                    for a in range(ng):
+                        d = dist[a, b]
+                        if a == 0 and b == 0:
+                            ca[a, b] = d
+                        elif b == 0:
+                            ca[a, b] = max(ca[a - 1, b], d)
+                        elif a == 0:
+                            ca[a, b] = max(ca[a, b - 1], d)
+                        else:
+                            ca[a, b] = max(min(ca[a - 1, b], ca[a, b - 1], ca[a - 1, b - 1]), d)
+                frechet_out[i, j] = ca[ng - 1, npd - 1] * relax[i]
+            else:
+                chamfer_out[i, j] = UNMATCHED_DISTANCE
+                frechet_out[i, j] = UNMATCHED_DISTANCE
+
+
+def _pad(polylines: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Stack (K_i, 3) polylines into a zero-padded (N, K_max, 3) float64 array plus lengths (N,)."""
+    lengths = np.array([len(p) for p in polylines], dtype=np.int64)
+    out = np.zeros((len(polylines), int(lengths.max(initial=1)), 3), dtype=np.float64)
+    for k, p in enumerate(polylines):
+        out[k, : len(p)] = p
+    return out, lengths
+
+
+def relaxation_factors(gt_polylines: list[np.ndarray]) -> np.ndarray:
+    """``max(0.5, 1 - 0.005 * d_i)`` per GT lane, ``d_i`` its smallest point norm (metres), shape (G,)."""
+    factors = np.empty(len(gt_polylines), dtype=np.float64)
+    for k, p in enumerate(gt_polylines):
+        ego_distance = float(np.sqrt(np.einsum("ij,ij->i", p, p)).min())
+        factors[k] = max(0.5, 1.0 - 5e-3 * ego_distance)
+    return factors
+
+
+def lane_distance_matrices(
+    gt_polylines: list[np.ndarray], pred_polylines: list[np.ndarray]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Relaxed Chamfer and relaxed Fréchet matrices between GT and predicted lanes.
+
+    Args:
+        gt_polylines: G arrays of shape (K_i, 3), ego frame, metres.
+        pred_polylines: P arrays of shape (K_j, 3), ego frame, metres.
+
+    Returns:
+        ``(chamfer, frechet)``, each float64 of shape (G, P); pairs whose relaxed Chamfer is
+        >= 3 m hold ``UNMATCHED_DISTANCE`` in both.
+    """
+    n_gt, n_pred = len(gt_polylines), len(pred_polylines)
+    chamfer = np.full((n_gt, n_pred), UNMATCHED_DISTANCE)
+    frechet = np.full((n_gt, n_pred), UNMATCHED_DISTANCE)
+    if n_gt == 0 or n_pred == 0:
+        return chamfer, frechet
+    gt, gt_len = _pad(gt_polylines)
+    closed = np.array([bool(np.all(p[0] == p[-1])) for p in gt_polylines])
+    gt_chamfer_len = gt_len - closed.astype(np.int64)
+    pred, pred_len = _pad(pred_polylines)
+    _lane_matrices(gt, gt_len, gt_chamfer_len, relaxation_factors(gt_polylines), pred, pred_len, chamfer, frechet)
+    return chamfer, frechet
+
+
+def iou_distance_matrix(gt_boxes: np.ndarray, pred_boxes: np.ndarray) -> np.ndarray:
+    """``1 - IoU`` between boxes ``(G, 2, 2)`` and ``(P, 2, 2)`` ``[[x1, y1], [x2, y2]]`` in pixels.
+
+    Arithmetic is in the boxes' dtype up to the ratio, as the devkit's scalar code does; a zero union
+    gives NaN (the devkit does not guard it either), which never matches.
+    """
+    g = np.asarray(gt_boxes)[:, None]
+    p = np.asarray(pred_boxes)[None, :]
+    if g.size == 0 or p.size == 0:
+        return np.full((len(gt_boxes), len(pred_boxes)), UNMATCHED_DISTANCE)
+    width = np.maximum(np.minimum(p[..., 1, 0], g[..., 1, 0]) - np.maximum(p[..., 0, 0], g[..., 0, 0]), 0)
+    height = np.maximum(np.minimum(p[..., 1, 1], g[..., 1, 1]) - np.maximum(p[..., 0, 1], g[..., 0, 1]), 0)
+    inter = width * height
+    area_p = (p[..., 1, 0] - p[..., 0, 0]) * (p[..., 1, 1] - p[..., 0, 1])
+    area_g = (g[..., 1, 0] - g[..., 0, 0]) * (g[..., 1, 1] - g[..., 0, 1])
+    union = area_p + area_g - inter
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return 1.0 - (inter / union).astype(np.float64)

@@ -1,0 +1,253 @@
+"""Loading and validating OpenLane-V2 ground truth and submissions.
+
+Formats: ``../shared/specs/metrics.md`` §0 (devkit ``collect.py`` output and ``check.py`` rules).
+
+Every error is an :class:`EvaluationInputError` naming the source file (when there is one), the
+frame token, the instance id and what was expected. Nothing is dropped silently: a frame or an
+instance the evaluator cannot score is an error, not a skip.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+LANE = "lane_centerline"
+TRAFFIC = "traffic_element"
+TOPO_LCLC = "topology_lclc"
+TOPO_LCTE = "topology_lcte"
+N_TRAFFIC_ATTRIBUTES = 13
+
+
+class EvaluationInputError(ValueError):
+    """Malformed ground truth or predictions."""
+
+
+@dataclass
+class Frame:
+    """One frame's validated lanes, traffic elements and topology (GT or predictions).
+
+    Attributes:
+        token: the frame key ``(split, segment_id, timestamp)``.
+        lanes: lane polylines, each (K, 3), ego frame, metres (the dtype given).
+        lane_confidence: (L,) float64 (predictions only; empty for GT).
+        traffic_boxes: (T, 2, 2) boxes ``[[x1, y1], [x2, y2]]`` in front-image pixels.
+        traffic_attribute: (T,) int64 attribute in 0..12.
+        traffic_confidence: (T,) float64 (predictions only).
+        topology_lclc: (L, L), GT int8 0/1 or predicted confidences in [0, 1].
+        topology_lcte: (L, T), as above.
+    """
+
+    token: Any
+    lanes: list[np.ndarray]
+    lane_confidence: np.ndarray
+    traffic_boxes: np.ndarray
+    traffic_attribute: np.ndarray
+    traffic_confidence: np.ndarray
+    topology_lclc: np.ndarray
+    topology_lcte: np.ndarray
+    lane_ids: list[Any] = field(default_factory=list)
+
+
+def _load_pickle(source: str | os.PathLike[str], what: str) -> Any:
+    path = Path(source)
+    if not path.is_file():
+        raise EvaluationInputError(f"{what} file {path} does not exist")
+    try:
+        with path.open("rb") as fh:
+            return pickle.load(fh)
+    except Exception as exc:  # pickle raises many types on corrupt input
+        raise EvaluationInputError(f"{what} file {path} is not a readable pickle: {exc}") from exc
+
+
+def _where(source: str | None, token: Any) -> str:
+    return f"{source + ': ' if source else ''}frame {token!r}"
+
+
+def _require(mapping: Any, key: str, where: str, expected: str = "") -> Any:
+    if not isinstance(mapping, Mapping):
+        raise EvaluationInputError(f"{where}: expected a dict{expected}, got {type(mapping).__name__}")
+    if key not in mapping:
+        raise EvaluationInputError(f"{where}: missing key {key!r}{expected}")
+    return mapping[key]
+
+
+def _points(value: Any, where: str, shape_last: tuple[int, ...], min_rows: int) -> np.ndarray:
+    if not isinstance(value, np.ndarray):
+        raise EvaluationInputError(f"{where}: 'points' must be a numpy array, got {type(value).__name__}")
+    if value.ndim != 1 + len(shape_last) or value.shape[1:] != shape_last or value.shape[0] < min_rows:
+        dims = ", ".join(str(d) for d in shape_last)
+        raise EvaluationInputError(
+            f"{where}: 'points' must have shape (K >= {min_rows}, {dims}), got {value.shape}"
+        )
+    if not np.issubdtype(value.dtype, np.number) or not np.all(np.isfinite(value)):
+        raise EvaluationInputError(f"{where}: 'points' must be finite numbers (found NaN/inf or non-numeric)")
+    return value
+
+
+def _confidence(item: Mapping[str, Any], where: str) -> float:
+    value = _require(item, "confidence", where)
+    try:
+        conf = float(value)
+    except (TypeError, ValueError):
+        raise EvaluationInputError(f"{where}: 'confidence' must be a number, got {value!r}") from None
+    if not np.isfinite(conf):
+        raise EvaluationInputError(f"{where}: 'confidence' must be finite, got {conf}")
+    return conf
+
+
+def _matrix(value: Any, where: str, name: str, shape: tuple[int, int], is_prediction: bool) -> np.ndarray:
+    if not isinstance(value, np.ndarray):
+        raise EvaluationInputError(f"{where}: {name!r} must be a numpy array, got {type(value).__name__}")
+    if value.shape != shape:
+        raise EvaluationInputError(f"{where}: {name!r} must have shape {shape} (list order), got {value.shape}")
+    if value.size:
+        if not np.issubdtype(value.dtype, np.number) and value.dtype != bool:
+            raise EvaluationInputError(f"{where}: {name!r} must be numeric, got dtype {value.dtype}")
+        finite = np.all(np.isfinite(value))
+        if not finite or value.min() < 0 or value.max() > 1:
+            kind = "confidences in [0, 1]" if is_prediction else "0/1 entries"
+            raise EvaluationInputError(f"{where}: {name!r} must hold {kind}")
+        if not is_prediction and not np.all((value == 0) | (value == 1)):
+            raise EvaluationInputError(f"{where}: {name!r} must hold 0/1 entries")
+    return value
+
+
+def parse_frame(token: Any, content: Any, *, is_prediction: bool, source: str | None = None) -> Frame:
+    """Validate one frame's ``annotation`` (GT) or ``predictions`` dict into a :class:`Frame`.
+
+    GT frames may omit ``traffic_element`` and ``topology_lcte`` (the geographic splits have no
+    traffic-element GT for some frames); they then count as having no traffic elements.
+    """
+    where = _where(source, token)
+    lanes_raw = _require(content, LANE, where)
+    if not isinstance(lanes_raw, list):
+        raise EvaluationInputError(f"{where}: {LANE!r} must be a list, got {type(lanes_raw).__name__}")
+    traffic_raw = content.get(TRAFFIC, None) if not is_prediction else _require(content, TRAFFIC, where)
+    traffic_raw = [] if traffic_raw is None else traffic_raw
+    if not isinstance(traffic_raw, list):
+        raise EvaluationInputError(f"{where}: {TRAFFIC!r} must be a list, got {type(traffic_raw).__name__}")
+
+    seen: dict[Any, str] = {}
+    lanes, lane_conf, lane_ids = [], [], []
+    for k, item in enumerate(lanes_raw):
+        item_where = f"{where}, {LANE}[{k}]"
+        lane_id = _require(item, "id", item_where)
+        item_where = f"{where}, {LANE} id {lane_id!r}"
+        if lane_id in seen:
+            raise EvaluationInputError(f"{item_where}: duplicate id (ids must be unique across lanes and "
+                                       f"traffic elements of a frame; first used by a {seen[lane_id]})")
+        seen[lane_id] = "lane"
+        lanes.append(_points(_require(item, "points", item_where), item_where, (3,), 1 if is_prediction else 2))
+        lane_ids.append(lane_id)
+        if is_prediction:
+            lane_conf.append(_confidence(item, item_where))
+
+    boxes, attrs, te_conf = [], [], []
+    for k, item in enumerate(traffic_raw):
+        item_where = f"{where}, {TRAFFIC}[{k}]"
+        te_id = _require(item, "id", item_where)
+        item_where = f"{where}, {TRAFFIC} id {te_id!r}"
+        if te_id in seen:
+            raise EvaluationInputError(f"{item_where}: duplicate id (ids must be unique across lanes and "
+                                       f"traffic elements of a frame; first used by a {seen[te_id]})")
+        seen[te_id] = "traffic element"
+        boxes.append(_points(_require(item, "points", item_where), item_where, (2,), 2))
+        if boxes[-1].shape[0] != 2:
+            raise EvaluationInputError(f"{item_where}: 'points' must have shape (2, 2), got {boxes[-1].shape}")
+        attr = _require(item, "attribute", item_where)
+        if not isinstance(attr, (int, np.integer)) or not 0 <= int(attr) < N_TRAFFIC_ATTRIBUTES:
+            raise EvaluationInputError(f"{item_where}: 'attribute' must be an integer in 0..12, got {attr!r}")
+        attrs.append(int(attr))
+        if is_prediction:
+            te_conf.append(_confidence(item, item_where))
+
+    n_lanes, n_te = len(lanes), len(boxes)
+    if is_prediction or TOPO_LCLC in content:
+        lclc = _matrix(_require(content, TOPO_LCLC, where), where, TOPO_LCLC, (n_lanes, n_lanes), is_prediction)
+    else:
+        raise EvaluationInputError(f"{where}: missing key {TOPO_LCLC!r}")
+    if is_prediction or TOPO_LCTE in content:
+        lcte = _matrix(_require(content, TOPO_LCTE, where), where, TOPO_LCTE, (n_lanes, n_te), is_prediction)
+    else:
+        lcte = np.zeros((n_lanes, n_te), dtype=np.int8)
+    return Frame(
+        token=token,
+        lanes=lanes,
+        lane_confidence=np.asarray(lane_conf, dtype=np.float64),
+        traffic_boxes=np.asarray(boxes).reshape(n_te, 2, 2),
+        traffic_attribute=np.asarray(attrs, dtype=np.int64),
+        traffic_confidence=np.asarray(te_conf, dtype=np.float64),
+        topology_lclc=lclc,
+        topology_lcte=lcte,
+        lane_ids=lane_ids,
+    )
+
+
+@dataclass
+class Inputs:
+    """Raw GT frames and raw prediction frames, keyed by token, with their source names."""
+
+    gt: Mapping[Any, Any]
+    pred: Mapping[Any, Any]
+    gt_source: str | None
+    pred_source: str | None
+
+    def gt_frame(self, token: Any) -> Frame:
+        where = _where(self.gt_source, token)
+        return parse_frame(token, _require(self.gt[token], "annotation", where), is_prediction=False,
+                           source=self.gt_source)
+
+    def pred_frame(self, token: Any) -> Frame:
+        where = _where(self.pred_source, token)
+        return parse_frame(token, _require(self.pred[token], "predictions", where), is_prediction=True,
+                           source=self.pred_source)
+
+
+def _describe(tokens: list[Any]) -> str:
+    shown = ", ".join(repr(t) for t in tokens[:3])
+    return shown + (f" and {len(tokens) - 3} more" if len(tokens) > 3 else "")
+
+
+def load_inputs(ground_truth: Any, predictions: Any) -> Inputs:
+    """Resolve paths or in-memory objects into :class:`Inputs`, checking the top-level structure.
+
+    Args:
+        ground_truth: path to the GT pickle, or the dict ``{token: {'annotation': ...}}``.
+        predictions: path to a submission pickle, a submission dict (with ``results``), or the
+            ``results`` dict ``{token: {'predictions': ...}}`` itself.
+
+    Raises:
+        EvaluationInputError: on unreadable files, wrong structure, or differing frame sets.
+    """
+    gt_source = str(ground_truth) if isinstance(ground_truth, (str, os.PathLike)) else None
+    pred_source = str(predictions) if isinstance(predictions, (str, os.PathLike)) else None
+    gt = _load_pickle(ground_truth, "ground-truth") if gt_source else ground_truth
+    pred = _load_pickle(predictions, "predictions") if pred_source else predictions
+    if not isinstance(gt, Mapping):
+        raise EvaluationInputError(f"{gt_source or 'ground truth'}: expected a dict keyed by frame token, "
+                                   f"got {type(gt).__name__}")
+    if not isinstance(pred, Mapping):
+        raise EvaluationInputError(f"{pred_source or 'predictions'}: expected a submission dict, "
+                                   f"got {type(pred).__name__}")
+    if "results" in pred:
+        pred = pred["results"]
+        if not isinstance(pred, Mapping):
+            raise EvaluationInputError(f"{pred_source or 'predictions'}: 'results' must be a dict keyed by "
+                                       f"frame token, got {type(pred).__name__}")
+    missing = [t for t in gt if t not in pred]
+    extra = [t for t in pred if t not in gt]
+    if missing or extra:
+        parts = []
+        if missing:
+            parts.append(f"{len(missing)} GT frame(s) have no prediction ({_describe(missing)})")
+        if extra:
+            parts.append(f"{len(extra)} predicted frame(s) are not in the GT ({_describe(extra)})")
+        raise EvaluationInputError(f"{pred_source or 'predictions'}: the frame sets differ: " + "; ".join(parts))
+    return Inputs(gt=gt, pred=pred, gt_source=gt_source, pred_source=pred_source)

@@ -1,0 +1,21 @@
+"""Regenerate ``numpy123_argsort.npz``: NumPy 1.23.5's ``np.argsort`` on tie-heavy arrays.
+
+Run it with a Python whose NumPy is 1.23.x (the official OpenLane-V2 devkit's pin), e.g. a side venv:
+``python -m venv /tmp/np123 && /tmp/np123/bin/pip install numpy==1.23.5 &&
+/tmp/np123/bin/python tests/metrics/data/make_numpy123_argsort_reference.py``.
+The inputs are rebuilt from ``numpy.random.RandomState`` (stable across NumPy versions) by
+``reference_arrays`` in ``tests/metrics/test_argsort.py``, so only the permutations are stored.
+"""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from argsort_cases import reference_arrays
+
+assert np.__version__.startswith("1.23"), f"needs NumPy 1.23.x, got {np.__version__}"
+out = {name: np.argsort(-values).astype(np.int32) for name, values in reference_arrays()}
+np.savez_compressed(Path(__file__).with_name("numpy123_argsort.npz"), **out)
+print(f"wrote {len(out)} permutations")
