@@ -1,0 +1,1 @@
+"""TopoMaskV3 network modules: the BEV encoder lives in :mod:`topomask.model.bev`."""

@@ -1,0 +1,82 @@
+"""Perspective-view image backbone: a torchvision ResNet-18/34/50 trunk and an FPN at strides 8, 16 and 32.
+
+The paper uses ResNet-50 with PV features at 1/8, 1/16 and 1/32 (supplementary "Architecture Hyperparameters").
+ImageNet weights are torchvision's ``IMAGENET1K_V1`` (mmdet's ``torchvision://resnet50``, used by BEVDet).
+The FPN is torchvision's ``FeaturePyramidNetwork`` on ``layer2``/``layer3``/``layer4`` (top-down pathway with
+lateral 1x1 and output 3x3 convolutions, as in Lin et al. and Mask2Former's / BEVDet's R50-FPN).
+"""
+
+from __future__ import annotations
+
+import os
+from collections import OrderedDict
+from pathlib import Path
+
+import torch
+from torch import Tensor, nn
+from torchvision import models
+from torchvision.models._utils import IntermediateLayerGetter
+from torchvision.ops import FeaturePyramidNetwork
+
+RESNETS = {
+    "resnet18": (models.resnet18, models.ResNet18_Weights.IMAGENET1K_V1, (128, 256, 512)),
+    "resnet34": (models.resnet34, models.ResNet34_Weights.IMAGENET1K_V1, (128, 256, 512)),
+    "resnet50": (models.resnet50, models.ResNet50_Weights.IMAGENET1K_V1, (512, 1024, 2048)),
+}
+FPN_STRIDES = (8, 16, 32)
+IMAGENET_MEAN = (0.485, 0.456, 0.406)
+IMAGENET_STD = (0.229, 0.224, 0.225)
+
+
+def load_resnet(depth: str, weights: str | os.PathLike[str] | None) -> nn.Module:
+    """A torchvision ResNet with ``weights``: ``None`` (random init), ``"imagenet"`` (torchvision download) or a
+    path to a local ``state_dict`` file (a torchvision ResNet checkpoint; ``fc.*`` keys may be absent).
+
+    Raises:
+        ValueError: unknown ``depth``; FileNotFoundError: the weights file does not exist;
+        RuntimeError: the file's keys do not match the ResNet trunk.
+    """
+    if depth not in RESNETS:
+        raise ValueError(f"backbone depth must be one of {sorted(RESNETS)}, got {depth!r}")
+    build, imagenet, _ = RESNETS[depth]
+    if weights is None:
+        return build(weights=None)
+    if weights == "imagenet":
+        return build(weights=imagenet)
+    path = Path(weights)
+    if not path.is_file():
+        raise FileNotFoundError(f"backbone weights file {path} does not exist (expected a {depth} state_dict)")
+    net = build(weights=None)
+    state = torch.load(path, map_location="cpu", weights_only=True)
+    if isinstance(state, dict) and "state_dict" in state:
+        state = state["state_dict"]
+    missing, unexpected = net.load_state_dict(state, strict=False)
+    missing = [k for k in missing if not k.startswith("fc.")]
+    if missing or unexpected:
+        raise RuntimeError(
+            f"backbone weights {path} do not fit {depth}: missing {missing[:5]}, unexpected {list(unexpected)[:5]}"
+        )
+    return net
+
+
+class ResNetFPN(nn.Module):
+    """ResNet trunk + FPN. Input ``(B, 3, H, W)`` ImageNet-normalised; output ``{8, 16, 32}`` stride -> features
+    ``(B, out_channels, H / s, W / s)``.
+
+    Args:
+        depth: ``"resnet18"``, ``"resnet34"`` or ``"resnet50"``.
+        weights: ``None``, ``"imagenet"`` or a local state_dict path (see :func:`load_resnet`).
+        out_channels: FPN channels (256 at paper scale).
+    """
+
+    def __init__(self, depth: str = "resnet50", weights: str | None = None, out_channels: int = 256) -> None:
+        super().__init__()
+        trunk = load_resnet(depth, weights)
+        self.body = IntermediateLayerGetter(trunk, return_layers={"layer2": "8", "layer3": "16", "layer4": "32"})
+        self.fpn = FeaturePyramidNetwork(list(RESNETS[depth][2]), out_channels)
+        self.out_channels = out_channels
+
+    def forward(self, images: Tensor) -> dict[int, Tensor]:
+        feats = self.body(images)
+        pyramid = self.fpn(OrderedDict((k, feats[k]) for k in ("8", "16", "32")))
+        return {int(k): v for k, v in pyramid.items()}

@@ -1,0 +1,56 @@
+"""Named encoder sizes: ``paper`` (the paper's architecture) and ``tiny`` (trainable on a 2-core CPU).
+
+``conf/bev/{paper,tiny}.yaml`` are the Hydra form of these (a test checks they agree).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+from topomask.model.bev.encoder import BevEncoder
+from topomask.model.bev.image_transform import ImagePreprocess
+from topomask.raster.grid import BevGrid
+
+#: AV2 ring cameras in AV2 order (``topomask.av2.RING_CAMERAS``; repeated so the model has no reader dependency).
+RING_CAMERAS = (
+    "ring_front_center", "ring_front_left", "ring_front_right", "ring_rear_left", "ring_rear_right",
+    "ring_side_left", "ring_side_right",
+)
+
+#: tiny grid: the paper's +-50 x +-26 m extent at 1 m cells, 5 Z bins of 4 m (ground in the [-2, 2) m bin).
+TINY_GRID = BevGrid(resolution=1.0, z_bins=5)
+
+PRESETS: dict[str, dict[str, Any]] = {
+    # ResNet-50 + FPN-256, lift at 1/16 with BEVDet's 59 depth bins, 64 camera channels per voxel on the
+    # 200 x 104 x 20 grid, C_BEV = 256.
+    "paper": dict(
+        grid=BevGrid.paper(), backbone="resnet50", fpn_channels=256, lift_stride=16, depth_range=(1.0, 60.0, 1.0),
+        camera_channels=64, lidar_vfe_channels=16, lidar_channels=16, lidar_convs=2, bev_channels=256,
+        collapse_kernel=1,
+    ),
+    # ResNet-18 + FPN-64, lift at 1/8 (the synthetic 128 x 96 inputs give 16 x 12 lift maps), 30 depth bins of
+    # 2 m, 16 camera channels on 100 x 52 x 5, C_BEV = 64.
+    "tiny": dict(
+        grid=TINY_GRID, backbone="resnet18", fpn_channels=64, lift_stride=8, depth_range=(1.0, 61.0, 2.0),
+        camera_channels=16, lidar_vfe_channels=8, lidar_channels=8, lidar_convs=1, bev_channels=64,
+        collapse_kernel=1,
+    ),
+}
+
+#: image pre-processing per preset: the paper's on AV2 images; the synthetic world's 1/16-AV2 images kept
+#: at their resolution.
+IMAGE_PREPROCESS = {
+    "paper": ImagePreprocess.paper(),
+    "tiny": ImagePreprocess.paper_scaled(source_factor=1 / 16, input_factor=1 / 16),
+}
+
+
+def build_encoder(
+    preset: str, use_lidar: bool = False, camera_names: Sequence[str] = RING_CAMERAS, **overrides: Any
+) -> BevEncoder:
+    """A :class:`BevEncoder` of a named preset; ``overrides`` replace preset fields (e.g. ``weights=``)."""
+    if preset not in PRESETS:
+        raise ValueError(f"unknown BEV encoder preset {preset!r}; choose one of {sorted(PRESETS)}")
+    kwargs = {**PRESETS[preset], **overrides}
+    return BevEncoder(camera_names=camera_names, use_lidar=use_lidar, **kwargs)
