@@ -1,0 +1,11 @@
+# A folder of raw Argoverse 2 sensor logs; topomask.gt builds the OpenLane-V2-format ground truth
+# (±50 m or ±100 m, any split) from their HD maps. Example: data=av2_logs data.root=/datasets/av2/sensor
+name: av2_logs
+source: av2
+root: ???              # folder of AV2 log folders (each with map/, city_SE3_egovehicle.feather, ...)
+cache_dir: ${paths.cache_dir}
+representation: centerline
+zones: null            # Near-split zone file (Lilja et al. style), required for split=near on real logs
+batch_size: 8
+num_workers: 8
+pin_memory: true

@@ -1,0 +1,12 @@
+# The embedded synthetic world (topomask.synth), written as Argoverse 2 sensor logs, turned into
+# OpenLane-V2 frames by topomask.gt. Built on first use, reused afterwards (cache keyed by config).
+name: synthetic
+source: synth
+preset: default        # topomask.synth preset: tiny | default
+world_seed: 0
+root: null             # null = ${paths.cache_dir}/synth (keyed by the world's config hash)
+cache_dir: ${paths.cache_dir}
+representation: centerline   # centerline | lane_divider (supplementary comparison)
+batch_size: 2
+num_workers: 0
+pin_memory: false

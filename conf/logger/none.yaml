@@ -1,0 +1,2 @@
+# No logger (records are still written).
+{}

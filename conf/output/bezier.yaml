@@ -1,0 +1,2 @@
+# Bezier-head output only (e.g. the supplementary centerline vs lane-divider comparison).
+types: [bezier]

@@ -1,0 +1,80 @@
+# Primary config of `python -m topomask.run` (train / eval / prepare tasks).
+#
+# Axes are config groups; select one option per group (`split=near`), sweep with `-m split=near,farA`
+# or run a whole paper table with `sweeps=<table>` (files in the top-level `sweeps/` folder).
+# Groups marked `optional` belong to other parts of topomask (decoder/training: model, attention,
+# matcher, heads; BEV encoder: sensor, bev); the harness validates that the selected options exist
+# before any work starts (topomask.harness.validate).
+defaults:
+  - _self_
+  - data: synthetic
+  - split: original
+  - range: r50
+  - optional sensor: camera
+  - optional bev: default
+  - optional model: tiny
+  - optional attention: bda
+  - optional matcher: ml1m
+  - optional heads: default
+  - output: all
+  - decode: default
+  - topology: all
+  - trainer: cpu
+  - logger: csv
+  - callbacks: default
+  - paths: default
+  - extras: default
+  - launcher: basic
+  - hydra: default
+  - optional sweeps: null
+  - experiment: null
+
+# train: fit, then evaluate every output type in every topology mode (writes final_metrics.json).
+# eval: re-decode / re-score a trained run from its cached raw network outputs, never retraining.
+# prepare: build (or reuse) the dataset and its ground truth, record the split statistics.
+task: train
+
+# Name of the sweep (paper table) a job belongs to; sweep files set it. Only used for the Hydra
+# log folder: training runs are shared between sweeps through their config hash.
+sweep_name: single
+
+seed: 0
+
+# Training-relevant top-level keys: their resolved values form the training-run hash
+# (topomask.harness.hashing). Two tables that need the same training share one run.
+hashing:
+  train_keys: [data, split, range, sensor, bev, model, attention, matcher, heads, trainer, seed, pipeline]
+  # pipeline builders that define what is trained (decoder / evaluator are eval-time)
+  pipeline_keys: [prepare, datamodule, module]
+  # trainer keys that change where/how fast a run executes, not what it learns
+  trainer_exclude: [accelerator, devices, num_nodes, strategy, enable_progress_bar,
+                    log_every_n_steps, enable_model_summary, default_root_dir, sync_batchnorm]
+  # data keys that locate or cache the data without changing it
+  data_exclude: [root, cache_dir, num_workers, pin_memory]
+
+# Checkpoint every n optimisation steps into <job>/checkpoints/last.ckpt (pinned dirpath), so a
+# killed job resumes from its last step.
+checkpoint_every_n_steps: 50
+
+# Builders the tasks call, each a `_target_` taking the resolved cfg (interface in
+# topomask.harness.pipeline). Defaults: topomask's own stack; tests point them at small real models.
+pipeline:
+  # config groups the model builders read (owned by the decoder/training and BEV parts); validated
+  # to exist before any work starts
+  requires: [sensor, bev, model, attention, matcher, heads]
+  prepare: {_target_: topomask.harness.stack.prepare, _partial_: true}
+  datamodule: {_target_: topomask.harness.stack.datamodule, _partial_: true}
+  module: {_target_: topomask.harness.stack.module, _partial_: true}
+  decoder: {_target_: topomask.harness.stack.decode, _partial_: true}
+  ground_truth: {_target_: topomask.harness.stack.ground_truth, _partial_: true}
+  evaluator: {_target_: topomask.harness.stack.evaluate, _partial_: true}
+
+# eval task: which trained run to re-evaluate. null = the run that this config's training keys
+# hash to (so `task=eval decode.tau=0.5` re-scores the default training); or a run directory.
+eval_run: null
+
+hydra:
+  # The top-level `sweeps/` folder becomes the `sweeps` config group (one file per paper table).
+  # hydra.searchpath is honoured only in the primary config (Hydra docs, advanced/search_path).
+  searchpath:
+    - file://${topomask_root:}

@@ -1,0 +1,2 @@
+# Score TOP_ll in the fixed mode only.
+modes: [fixed]

@@ -1,0 +1,2 @@
+# Score TOP_ll in the remapped mode only.
+modes: [remapped]

@@ -1,0 +1,12 @@
+# Multi-GPU DDP. Launch it through submitit (launcher=submitit_slurm) so SLURM starts one process
+# per GPU and Lightning's SLURMEnvironment attaches to them; never let Lightning re-invoke the
+# command inside a Hydra multirun (Lightning#11617, hydra#2070). The launcher config reads
+# trainer.devices / trainer.num_nodes for tasks_per_node / nodes.
+defaults:
+  - gpu
+  - _self_
+devices: 8
+num_nodes: 1
+strategy: ddp
+sync_batchnorm: true
+use_distributed_sampler: true

@@ -1,0 +1,51 @@
+"""Hydra callbacks: validate every cell before a multirun starts, summarise it at the end.
+
+Validation up front means an invalid cell (say a BDA run without the Bezier head) stops the sweep
+before any job trains, with the valid choices in the message. The summary lists each job's state
+from the run folders (not from in-process return values, so it also holds for joblib / submitit).
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import Any
+
+from hydra.experimental.callback import Callback
+from omegaconf import DictConfig, OmegaConf
+
+from topomask.harness.sweeps import compose_cell, composer, expand
+from topomask.harness.validate import validate
+
+log = logging.getLogger(__name__)
+
+
+def _master_cells(config: DictConfig) -> list[Any]:
+    params = OmegaConf.select(config, "hydra.sweeper.params", default=None) or {}
+    overrides = list(OmegaConf.select(config, "hydra.overrides.task", default=[]) or [])
+    with composer():
+        return [compose_cell(job) for job in expand({str(k): str(v) for k, v in params.items()}, overrides)]
+
+
+class SweepSummary(Callback):
+    """Validate all cells on multirun start; print done / failed / missing per cell at the end."""
+
+    def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
+        cells = _master_cells(config)
+        for cell in cells:
+            try:
+                validate(cell.cfg, cell.choices)
+            except ValueError as err:
+                raise ValueError(f"sweep cell {' '.join(cell.overrides)}: {err}") from err
+        log.info("validated %d sweep cells", len(cells))
+
+    def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
+        from topomask.harness.status import cell_status
+
+        rows = [(cell, cell_status(cell)) for cell in _master_cells(config)]
+        width = max((len(" ".join(c.overrides)) for c, _ in rows), default=10)
+        lines = [f"  {' '.join(c.overrides):<{width}}  {s.state.value:<8} {s.detail}" for c, s in rows]
+        counts: dict[str, int] = {}
+        for _, status in rows:
+            counts[status.state.value] = counts.get(status.state.value, 0) + 1
+        print("[topomask] sweep summary: " + ", ".join(f"{n} {k}" for k, n in sorted(counts.items())))
+        print("\n".join(lines))

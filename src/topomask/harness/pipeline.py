@@ -1,0 +1,42 @@
+"""The builders the tasks call, from ``cfg.pipeline`` (each a ``_target_`` with ``_partial_: true``).
+
+Interface (what each target must accept and return):
+
+* ``prepare(cfg) -> dict``: build or reuse the dataset and its ground truth for ``cfg.data`` /
+  ``cfg.split`` / ``cfg.range``; return statistics of the selected split (e.g. ``overlap_5m``,
+  ``n_train``, ``n_val``, ``shared_cities``).
+* ``datamodule(cfg) -> LightningDataModule`` with ``train_dataloader`` and ``predict_dataloader``
+  (the evaluation split).
+* ``module(cfg) -> LightningModule`` whose ``predict_step(batch, batch_idx)`` returns raw per-query
+  network outputs ``{frame_key: {name: tensor}}`` for the frames of the batch.
+* ``decoder(raw, output_type=..., decode=..., cfg=...) -> {frame_key: frame prediction}``: turn the
+  raw outputs of every frame into OpenLane-V2 predictions for one output type
+  (``bezier`` | ``mask`` | ``fusion``) under the ``decode`` settings (τ, proposals, post-processing).
+* ``ground_truth(cfg) -> dict``: the OpenLane-V2 GT frames of the evaluation split.
+* ``evaluator(gt, pred, topology=mode) -> dict``: ``topomask.metrics.evaluate``.
+
+The defaults in ``conf/run.yaml`` point at ``topomask.harness.stack`` (topomask's own stack);
+tests point them at small real Lightning models.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, Final
+
+from hydra.errors import InstantiationException
+from hydra.utils import instantiate
+from omegaconf import DictConfig
+
+BUILDERS: Final[tuple[str, ...]] = ("prepare", "datamodule", "module", "decoder", "ground_truth", "evaluator")
+
+
+def builder(cfg: DictConfig, name: str) -> Callable[..., Any]:
+    """The callable ``cfg.pipeline.<name>``; a missing implementation names the target."""
+    if name not in BUILDERS:
+        raise KeyError(f"unknown pipeline builder {name!r}; expected one of {list(BUILDERS)}")
+    node = cfg.pipeline[name]
+    try:
+        return instantiate(node)
+    except InstantiationException as err:
+        raise ImportError(f"pipeline.{name}: cannot load {node._target_!r} ({err})") from err

@@ -1,0 +1,48 @@
+"""OmegaConf resolvers used by ``conf/`` and the project folders the harness composes from.
+
+``${topomask_root:}`` is the project folder holding ``conf/`` and ``sweeps/`` (the harness is
+used from an editable / source install, as the configs live next to the package, not inside it).
+``${topomask_cwd:}`` is the folder the command was started in (runs, caches and reports go there).
+``${topomask_dirname:<override_dirname>}`` turns Hydra's override-derived job name into a folder
+name: ``default`` when a job has no overrides, a hash tail when the name would be too long.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from pathlib import Path
+from typing import Final
+
+from omegaconf import OmegaConf
+
+PROJECT_ROOT: Final[Path] = Path(__file__).resolve().parents[3]
+CONF_DIR: Final[Path] = PROJECT_ROOT / "conf"
+SWEEPS_DIR: Final[Path] = PROJECT_ROOT / "sweeps"
+PRIMARY_CONFIG: Final[str] = "run"
+
+
+MAX_DIRNAME: Final[int] = 120
+
+
+def _dirname(override_dirname: str = "") -> str:
+    """Folder name of a job: its overrides, ``default`` without any, hashed-tail when too long."""
+    if not override_dirname:
+        return "default"
+    name = override_dirname.replace("/", "_")
+    if len(name) <= MAX_DIRNAME:
+        return name
+    tail = hashlib.sha256(name.encode()).hexdigest()[:12]
+    return f"{name[: MAX_DIRNAME - 13]}-{tail}"
+
+
+def register_resolvers() -> None:
+    """Register the ``topomask_*`` resolvers (idempotent)."""
+    resolvers = {
+        "topomask_root": lambda: str(PROJECT_ROOT),
+        "topomask_cwd": lambda: os.getcwd(),
+        "topomask_dirname": _dirname,
+    }
+    for name, fn in resolvers.items():
+        if not OmegaConf.has_resolver(name):
+            OmegaConf.register_new_resolver(name, fn)

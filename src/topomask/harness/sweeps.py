@@ -1,0 +1,81 @@
+"""Expansion of a sweep (a ``sweeps/<table>.yaml`` file plus command-line overrides) into cells.
+
+A cell is one job of the sweep: its override list, its composed config and its config-group
+choices. The expansion follows Hydra's basic sweeper exactly (``hydra.sweeper.params`` first, then
+the command line, a later value of the same key replacing an earlier one, cartesian product), so
+``report`` and ``report --status`` see the same jobs ``run`` launches.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+from typing import Any
+
+from hydra import compose, initialize_config_dir
+from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+from hydra.core.global_hydra import GlobalHydra
+from hydra.core.override_parser.overrides_parser import OverridesParser
+from omegaconf import DictConfig, OmegaConf, open_dict
+
+from topomask.harness.resolvers import CONF_DIR, PRIMARY_CONFIG, SWEEPS_DIR, register_resolvers
+from topomask.harness.validate import ConfigError, group_options
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One job of a sweep."""
+
+    overrides: tuple[str, ...]
+    cfg: DictConfig
+    choices: dict[str, str | None]
+
+
+def sweep_file(name: str) -> DictConfig:
+    """The raw (uncomposed) sweep file ``sweeps/<name>.yaml``."""
+    path = SWEEPS_DIR / f"{name}.yaml"
+    if not path.is_file():
+        raise ConfigError(f"sweeps={name!r} is not a valid choice; valid choices: {', '.join(group_options('sweeps'))}")
+    return OmegaConf.load(path)
+
+
+def sweeper_params(sweep: DictConfig) -> dict[str, str]:
+    """``hydra.sweeper.params`` of a sweep file as ``{key: sweep string}``."""
+    params = OmegaConf.select(sweep, "hydra.sweeper.params", default=None) or {}
+    return {str(k): str(v) for k, v in params.items()}
+
+
+def expand(params: Mapping[str, str], overrides: Sequence[str]) -> list[list[str]]:
+    """Override lists of every job, as Hydra's BasicSweeper builds them."""
+    arguments = [f"{k}={v}" for k, v in params.items()] + list(overrides)
+    parsed = OverridesParser.create().parse_overrides(arguments)
+    return BasicSweeper.split_arguments(parsed, None)[0]
+
+
+@contextmanager
+def composer() -> Iterator[None]:
+    """Make ``hydra.compose`` usable: reuse a running Hydra app, else initialise on ``conf/``."""
+    register_resolvers()
+    if GlobalHydra.instance().is_initialized():
+        yield
+        return
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        yield
+
+
+def compose_cell(overrides: Sequence[str]) -> Cell:
+    """Compose the job config for ``overrides`` (call inside :func:`composer`)."""
+    cfg = compose(config_name=PRIMARY_CONFIG, overrides=list(overrides), return_hydra_config=True)
+    choices: dict[str, Any] = OmegaConf.to_container(cfg.hydra.runtime.choices)  # type: ignore[assignment]
+    with open_dict(cfg):
+        del cfg["hydra"]
+    return Cell(tuple(overrides), cfg, choices)
+
+
+def sweep_cells(name: str | None, overrides: Sequence[str] = ()) -> list[Cell]:
+    """Every cell of sweep ``name`` (None: a plain command-line sweep) with extra ``overrides``."""
+    params = sweeper_params(sweep_file(name)) if name else {}
+    base = [f"sweeps={name}"] if name else []
+    with composer():
+        return [compose_cell(base + job) for job in expand(params, overrides)]

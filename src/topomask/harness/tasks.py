@@ -1,0 +1,319 @@
+"""The train / eval / prepare tasks behind ``python -m topomask.run``.
+
+Contract (``../shared/notes/harness-and-style.md`` §2.3, DomainBed's done-file pattern):
+
+* prepare: the dataset and its GT are built or reused by ``pipeline.prepare``; the split
+  statistics are recorded in ``<runs>/prepare/<data key>/final_metrics.json``.
+* train: skip when ``<runs>/train/<train hash>/final_metrics.json`` exists; otherwise fit, resuming
+  from ``checkpoints/last.ckpt`` when a previous attempt left one; then evaluate.
+* eval (also the last step of train): skip when the eval record exists; otherwise take the raw
+  network outputs from the training run's cache (running the network only when the cache is
+  absent), decode every output type, score every topology mode, write the eval record.
+
+Every record is written atomically and last. Errors write ``failed.json`` and propagate; the
+Hydra entry point (``topomask.run``) reports them and lets the sweep go on.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import lightning.pytorch as pl
+import torch
+from omegaconf import DictConfig, OmegaConf
+from tqdm.auto import tqdm
+
+from topomask.harness import raw_cache
+from topomask.harness.hashing import eval_hash, train_hash
+from topomask.harness.jobs import (
+    JobState,
+    data_key,
+    eval_dir,
+    job_status,
+    last_checkpoint,
+    prepare_dir,
+    train_dir,
+)
+from topomask.harness.lightning_setup import build_trainer, checkpoint_step
+from topomask.harness.pipeline import builder
+from topomask.harness.records import (
+    RECORD_FILE,
+    RunRecord,
+    git_state,
+    hardware_info,
+    mark_failed,
+    mark_running,
+    read_record,
+    write_record,
+)
+from topomask.harness.resolvers import PROJECT_ROOT
+from topomask.io import write_json_atomic
+
+ATTEMPTS_FILE = "attempts.json"
+
+
+@dataclass(frozen=True)
+class TaskResult:
+    """What a task did (``trained`` | ``evaluated`` | ``skipped`` | ``ran``) and the record it wrote or found."""
+
+    action: str
+    record_path: Path
+    record: RunRecord
+    trained_dir: Path | None = None
+
+
+def _resolved(cfg: DictConfig) -> dict[str, Any]:
+    return OmegaConf.to_container(cfg, resolve=True)  # type: ignore[return-value]
+
+
+def _record(cfg: DictConfig, kind: str, config_hash: str, metrics: dict, timings: dict, **fields: Any) -> RunRecord:
+    return RunRecord(
+        kind=kind,
+        config_hash=config_hash,
+        config=_resolved(cfg),
+        seed=cfg.get("seed"),
+        git=git_state(PROJECT_ROOT),
+        metrics=metrics,
+        timings_s=timings,
+        hardware=hardware_info(),
+        **fields,
+    )
+
+
+def _guarded(job_dir: Path, description: str, work: Any) -> Any:
+    """Run ``work()`` with the running marker set; on error write ``failed.json`` and re-raise."""
+    job_dir.mkdir(parents=True, exist_ok=True)
+    mark_running(job_dir, description)
+    try:
+        return work()
+    except BaseException as err:
+        mark_failed(job_dir, err)
+        raise
+
+
+# ------------------------------------------------------------------ prepare
+
+
+def prepare(cfg: DictConfig, overrides: list[str] | None = None) -> TaskResult:
+    """Build or reuse the dataset of ``cfg`` and record its split statistics."""
+    job = prepare_dir(cfg)
+    key = job.name
+    existing = read_record(job)
+    if existing is not None and existing.config_hash == key:
+        return TaskResult("skipped", job / RECORD_FILE, existing)
+
+    def work() -> RunRecord:
+        start = time.perf_counter()
+        stats = builder(cfg, "prepare")(cfg)
+        record = _record(
+            cfg, "prepare", key, dict(stats), {"total": time.perf_counter() - start}, overrides=list(overrides or [])
+        )
+        write_record(job, record)
+        return record
+
+    return TaskResult("ran", job / RECORD_FILE, _guarded(job, f"prepare {key}", work))
+
+
+# ------------------------------------------------------------------ train
+
+
+def _next_attempt(job_dir: Path, resumed_from: int | None) -> int:
+    path = job_dir / ATTEMPTS_FILE
+    attempts = OmegaConf.to_container(OmegaConf.load(path)) if path.is_file() else []
+    attempts.append({"started_at": time.time(), "resumed_from_step": resumed_from})  # type: ignore[union-attr]
+    write_json_atomic(path, attempts)
+    return len(attempts)  # type: ignore[arg-type]
+
+
+def fit(cfg: DictConfig, job_dir: Path) -> tuple[pl.LightningModule, pl.LightningDataModule, dict[str, Any]]:
+    """Fit the configured model in ``job_dir``, resuming from ``last.ckpt`` when present.
+
+    Returns the fitted module, the datamodule and facts for the record (resumed step, steps, timings).
+    """
+    pl.seed_everything(int(cfg.seed), workers=True, verbose=False)
+    datamodule = builder(cfg, "datamodule")(cfg)
+    module = builder(cfg, "module")(cfg)
+    ckpt = last_checkpoint(job_dir)
+    resumed_from = checkpoint_step(ckpt) if ckpt is not None else None
+    attempt = _next_attempt(job_dir, resumed_from)
+    trainer = build_trainer(cfg, job_dir, attempt, run_name=job_dir.name)
+    if resumed_from is not None:
+        print(f"[topomask] resuming {job_dir} from step {resumed_from} ({ckpt})")
+    start = time.perf_counter()
+    trainer.fit(module, datamodule=datamodule, ckpt_path=str(ckpt) if ckpt is not None else None)
+    fit_s = time.perf_counter() - start
+    final = job_dir / "checkpoints" / "last.ckpt"
+    trainer.save_checkpoint(final)
+    facts = {
+        "resumed_from_step": resumed_from,
+        "steps": int(trainer.global_step),
+        "fit_s": fit_s,
+        "checkpoint": str(final),
+        "attempt": attempt,
+    }
+    return module, datamodule, facts
+
+
+def train(cfg: DictConfig, overrides: list[str] | None = None) -> TaskResult:
+    """Train (or skip / resume) the run ``cfg`` describes, then evaluate it (see module docstring).
+
+    Returns the evaluation of the run under ``cfg``'s eval settings (its record holds the metrics);
+    ``trained_dir`` is the training run's folder.
+    """
+    prepare(cfg, overrides)
+    job = train_dir(cfg)
+    key = job.name
+    status = job_status(job, key)
+    if status.state is JobState.DONE:
+        print(f"[topomask] SKIP training {job}: a record with hash {key} exists")
+        return evaluate(cfg, overrides, trained_dir=job)
+
+    def work() -> TaskResult:
+        start = time.perf_counter()
+        module, datamodule, facts = fit(cfg, job)
+        raw_key = data_key(cfg)
+        raw, batches = raw_cache.load_or_compute(
+            raw_cache.cache_path(job, raw_key), lambda: predict_raw(cfg, module, datamodule)
+        )
+        evaluation = _evaluate_raw(cfg, job, raw, batches, overrides, time.perf_counter() - start - facts["fit_s"])
+        record = _record(
+            cfg,
+            "train",
+            key,
+            evaluation.record.metrics,
+            {"fit": facts["fit_s"], "total": time.perf_counter() - start},
+            overrides=list(overrides or []),
+            resumed_from_step=facts["resumed_from_step"],
+            steps=facts["steps"],
+            network_batches=batches,
+            extra={
+                "checkpoint": facts["checkpoint"],
+                "attempt": facts["attempt"],
+                "raw_cache_key": raw_key,
+                "eval_record": str(evaluation.record_path),
+            },
+        )
+        write_record(job, record)
+        return TaskResult("trained", evaluation.record_path, evaluation.record, job)
+
+    return _guarded(job, f"train {key}", work)
+
+
+# ------------------------------------------------------------------ eval
+
+
+def predict_raw(
+    cfg: DictConfig, module: pl.LightningModule, datamodule: pl.LightningDataModule
+) -> tuple[raw_cache.RawOutputs, int]:
+    """Push the evaluation split through the network once: (raw outputs, batches run)."""
+    trainer = pl.Trainer(
+        accelerator=cfg.trainer.accelerator,
+        devices=1,
+        logger=False,
+        enable_checkpointing=False,
+        enable_model_summary=False,
+        enable_progress_bar=bool(cfg.trainer.enable_progress_bar),
+        default_root_dir=None,
+    )
+    batches = trainer.predict(module, datamodule=datamodule)
+    if batches is None:
+        raise RuntimeError("trainer.predict returned no outputs: the datamodule has no predict_dataloader")
+    return raw_cache.merge_batches(batches), len(batches)
+
+
+def _load_trained(train_cfg: DictConfig, trained_dir: Path) -> pl.LightningModule:
+    ckpt = last_checkpoint(trained_dir)
+    if ckpt is None:
+        raise FileNotFoundError(f"{trained_dir}: no checkpoints/last.ckpt to evaluate")
+    module = builder(train_cfg, "module")(train_cfg)
+    state = torch.load(ckpt, map_location="cpu", weights_only=True)
+    module.load_state_dict(state["state_dict"])
+    module.eval()
+    return module
+
+
+def score(cfg: DictConfig, raw: raw_cache.RawOutputs) -> dict[str, dict[str, dict[str, float]]]:
+    """Decode every output type and score it in every topology mode.
+
+    Returns ``metrics[output_type][topology_mode][metric]`` with the evaluator's scalar metrics.
+    """
+    decode = builder(cfg, "decoder")
+    evaluator = builder(cfg, "evaluator")
+    gt = builder(cfg, "ground_truth")(cfg)
+    decode_cfg = OmegaConf.to_container(cfg.decode, resolve=True)
+    metrics: dict[str, dict[str, dict[str, float]]] = {}
+    jobs = [(o, m) for o in cfg.output.types for m in cfg.topology.modes]
+    predictions: dict[str, Any] = {}
+    for output_type, mode in tqdm(jobs, desc="evaluate", unit="score", leave=False):
+        if output_type not in predictions:
+            predictions[output_type] = decode(raw, output_type=output_type, decode=decode_cfg, cfg=cfg)
+        result = evaluator(gt, predictions[output_type], topology=mode)
+        metrics.setdefault(output_type, {})[mode] = {
+            name: float(value) for name, value in result.items() if isinstance(value, (int, float))
+        }
+    return metrics
+
+
+def _evaluate_raw(
+    cfg: DictConfig,
+    trained_dir: Path,
+    raw: raw_cache.RawOutputs,
+    batches: int,
+    overrides: list[str] | None,
+    raw_s: float,
+) -> TaskResult:
+    """Score ``raw`` under ``cfg`` and write the eval record of ``trained_dir``."""
+    job = eval_dir(cfg, trained_dir)
+    key = job.name
+    start = time.perf_counter()
+    metrics = score(cfg, raw)
+    record = _record(
+        cfg,
+        "eval",
+        key,
+        metrics,
+        {"raw_outputs": raw_s, "evaluate": time.perf_counter() - start},
+        overrides=list(overrides or []),
+        train_hash=trained_dir.name,
+        network_batches=batches,
+        extra={"raw_cache_key": data_key(cfg), "trained_dir": str(trained_dir)},
+    )
+    path = write_record(job, record)
+    return TaskResult("evaluated", path, record, trained_dir)
+
+
+def evaluate(cfg: DictConfig, overrides: list[str] | None = None, trained_dir: Path | None = None) -> TaskResult:
+    """Score a trained run under ``cfg``'s decode / topology / output settings, without retraining."""
+    if trained_dir is None:
+        trained_dir = Path(cfg.eval_run) if cfg.get("eval_run") else train_dir(cfg)
+    trained = read_record(trained_dir)
+    if trained is None:
+        raise FileNotFoundError(
+            f"{trained_dir}: no finished training run to evaluate (hash {train_hash(cfg)}); "
+            f"train it first with the same overrides and task=train"
+        )
+    job = eval_dir(cfg, trained_dir)
+    key = eval_hash(cfg, trained_dir.name)
+    existing = read_record(job)
+    if existing is not None and existing.config_hash == key:
+        print(f"[topomask] SKIP evaluation {job}: a record with hash {key} exists")
+        return TaskResult("skipped", job / RECORD_FILE, existing, trained_dir)
+
+    def work() -> TaskResult:
+        start = time.perf_counter()
+        train_cfg = OmegaConf.create(trained.config)
+
+        def compute() -> tuple[raw_cache.RawOutputs, int]:
+            module = _load_trained(train_cfg, trained_dir)
+            return predict_raw(cfg, module, builder(cfg, "datamodule")(cfg))
+
+        raw, batches = raw_cache.load_or_compute(raw_cache.cache_path(trained_dir, data_key(cfg)), compute)
+        return _evaluate_raw(cfg, trained_dir, raw, batches, overrides, time.perf_counter() - start)
+
+    return _guarded(job, f"eval {key}", work)
+
+
+TASKS = {"train": train, "eval": evaluate, "prepare": prepare}

@@ -1,0 +1,126 @@
+"""Fail-fast validation of a composed config, before any data is built or any model trained.
+
+Every error names the offending key, what was given and the valid choices, e.g. an unknown split
+or a Bezier-deformable-attention run without the Bezier head. Group options are read from the
+config folders, so a new option file is a valid choice without code changes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Final
+
+from omegaconf import DictConfig, OmegaConf
+
+from topomask.harness.resolvers import CONF_DIR, SWEEPS_DIR
+
+TASKS: Final[tuple[str, ...]] = ("train", "eval", "prepare")
+SPLITS: Final[tuple[str, ...]] = ("original", "near", "farA", "farB", "farC")
+RANGES: Final[tuple[str, ...]] = ("r50", "r100")
+OUTPUT_TYPES: Final[tuple[str, ...]] = ("bezier", "mask", "fusion")
+TOPOLOGY_MODES: Final[tuple[str, ...]] = ("v1.1", "remapped", "fixed")
+PROPOSALS: Final[tuple[str, ...]] = ("none", "single", "multiple")
+POSTPROCESS: Final[tuple[str, ...]] = ("none", "p2", "p3", "arc", "p3_arc", "p4_arc")
+REPRESENTATIONS: Final[tuple[str, ...]] = ("centerline", "lane_divider")
+# Config groups each task needs. The groups the model builders read are listed in
+# `pipeline.requires`; they are `optional` in run.yaml, so their absence is caught here instead of
+# silently composing nothing.
+TASK_GROUPS: Final[dict[str, tuple[str, ...]]] = {
+    "prepare": ("data", "split", "range"),
+    "eval": ("data", "split", "range", "output", "decode", "topology"),
+    "train": ("data", "split", "range", "output", "decode", "topology", "trainer"),
+}
+NEEDS_BEZIER_HEAD: Final[dict[str, str]] = {
+    "attention": "bda",  # BDA samples around the previous layer's Bezier control points
+    "matcher": "ml1m",  # ML1M adds a Bezier L1 matching cost
+}
+
+
+class ConfigError(ValueError):
+    """The composed config is invalid; the message says which key and what is valid."""
+
+
+def group_options(group: str) -> list[str]:
+    """Option names of config group ``group`` (``conf/<group>/*.yaml``; ``sweeps/*.yaml``)."""
+    folder = SWEEPS_DIR if group == "sweeps" else CONF_DIR / group
+    return sorted(p.stem for p in Path(folder).glob("*.yaml"))
+
+
+def _choice_error(key: str, value: object, valid: list[str] | tuple[str, ...]) -> ConfigError:
+    return ConfigError(f"{key}={value!r} is not a valid choice; valid choices: {', '.join(map(str, valid))}")
+
+
+def _check_in(key: str, value: object, valid: tuple[str, ...]) -> None:
+    if value not in valid:
+        raise _choice_error(key, value, valid)
+
+
+def bezier_head_enabled(cfg: DictConfig) -> bool | None:
+    """``heads.bezier`` when the heads config is present, else None (unknown)."""
+    heads = cfg.get("heads")
+    if heads is None or "bezier" not in heads:
+        return None
+    return bool(heads.bezier)
+
+
+def validate(cfg: DictConfig, choices: Mapping[str, str | None]) -> None:
+    """Raise :class:`ConfigError` on the first problem in ``cfg``.
+
+    Args:
+        cfg: the composed (unresolved or resolved) job config.
+        choices: the selected option per config group (``HydraConfig.get().runtime.choices``).
+    """
+    _check_in("task", cfg.get("task"), TASKS)
+    task = cfg.task
+    groups = list(TASK_GROUPS[task])
+    if task == "train":
+        groups += list(cfg.pipeline.get("requires") or [])
+    for group in groups:
+        selected = choices.get(group)
+        options = group_options(group)
+        if not options:
+            raise ConfigError(
+                f"task={task} needs config group '{group}', but {CONF_DIR / group} has no options yet"
+            )
+        if selected is None or selected not in options or group not in cfg:
+            raise _choice_error(group, selected, options)
+    for key in ("root",):
+        if key in cfg.data and OmegaConf.is_missing(cfg.data, key):
+            raise ConfigError(
+                f"data.{key} is required for data={choices.get('data')}: pass data.{key}=/path/to/the/dataset"
+            )
+    _check_in("split.name", cfg.split.get("name"), SPLITS)
+    _check_in("range.name", cfg.range.get("name"), RANGES)
+    _check_in("data.representation", cfg.data.get("representation"), REPRESENTATIONS)
+    if task == "prepare":
+        return
+    for output in cfg.output.types:
+        _check_in("output.types[]", output, OUTPUT_TYPES)
+    for mode in cfg.topology.modes:
+        _check_in("topology.modes[]", mode, TOPOLOGY_MODES)
+    _check_in("decode.proposals", cfg.decode.proposals, PROPOSALS)
+    _check_in("decode.postprocess", cfg.decode.postprocess, POSTPROCESS)
+    if not 0.0 < float(cfg.decode.tau) < 1.0:
+        raise ConfigError(f"decode.tau={cfg.decode.tau!r} must lie in (0, 1)")
+    if task == "train":
+        _check_bezier_dependencies(cfg, choices)
+
+
+def _check_bezier_dependencies(cfg: DictConfig, choices: Mapping[str, str | None]) -> None:
+    bezier = bezier_head_enabled(cfg)
+    if bezier is None or bezier:
+        return
+    for group, option in NEEDS_BEZIER_HEAD.items():
+        if choices.get(group) == option:
+            others = [o for o in group_options(group) if o != option]
+            raise ConfigError(
+                f"{group}={option} needs the Bezier head, but heads.bezier=false; "
+                f"valid choices: heads.bezier=true, or {group}={'|'.join(others)}"
+            )
+    wants = [t for t in cfg.output.types if t in ("bezier", "fusion")]
+    if wants:
+        raise ConfigError(
+            f"output types {wants} need the Bezier head, but heads.bezier=false; valid choices: "
+            f"heads.bezier=true, or output=mask"
+        )

@@ -1,0 +1,81 @@
+"""``python -m topomask.run``: the train / eval / prepare tasks under Hydra.
+
+    python -m topomask.run                              # train the tiny preset on split=original, evaluate
+    python -m topomask.run -m split=near,farA,farB,farC # one training run per split
+    python -m topomask.run sweeps=split_wise            # a whole paper table (sweeps/split_wise.yaml)
+    python -m topomask.run task=eval decode.tau=0.5     # re-score the trained run, no retraining
+    python -m topomask.run task=prepare                 # build / reuse the data and its GT
+
+Rerunning a command skips finished jobs, resumes interrupted ones from their last checkpoint and
+reruns failed ones; a failed job is reported and the sweep goes on (docs/harness.md).
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+import warnings
+from pathlib import Path
+from typing import Any
+
+import hydra
+from hydra.core.hydra_config import HydraConfig
+from hydra.types import RunMode
+from omegaconf import DictConfig, OmegaConf
+
+from topomask.harness.resolvers import CONF_DIR, PRIMARY_CONFIG, register_resolvers
+from topomask.harness.summary import results_table
+from topomask.harness.tasks import TASKS
+from topomask.harness.validate import ConfigError, validate
+from topomask.io import write_json_atomic
+
+log = logging.getLogger("topomask.run")
+register_resolvers()
+
+
+def _apply_extras(cfg: DictConfig) -> None:
+    if cfg.extras.get("ignore_warnings"):
+        warnings.filterwarnings("ignore", module="lightning")
+        warnings.filterwarnings("ignore", message=".*does not have many workers.*")
+    if cfg.extras.get("print_config"):
+        print(OmegaConf.to_yaml(cfg, resolve=True))
+
+
+def run(cfg: DictConfig) -> dict[str, Any]:
+    """Validate ``cfg``, run its task, print the result and return a summary for Hydra."""
+    hydra_cfg = HydraConfig.get()
+    choices = dict(hydra_cfg.runtime.choices)
+    overrides = list(hydra_cfg.overrides.task)
+    multirun = hydra_cfg.mode == RunMode.MULTIRUN
+    validate(cfg, choices)
+    _apply_extras(cfg)
+    try:
+        result = TASKS[cfg.task](cfg, overrides)
+    except Exception as err:
+        if not multirun:
+            raise
+        log.exception("job %s failed; the sweep goes on", " ".join(overrides) or "(no overrides)")
+        return {"status": "failed", "error": f"{type(err).__name__}: {err}"}
+    summary = {
+        "status": result.action,
+        "record": str(result.record_path),
+        "trained_dir": str(result.trained_dir) if result.trained_dir else None,
+    }
+    write_json_atomic(Path(hydra_cfg.runtime.output_dir) / "job.json", summary)
+    if cfg.task != "prepare":
+        print(results_table(result.record.metrics))
+    print(f"[topomask] {result.action}: record {result.record_path}")
+    return summary
+
+
+@hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name=PRIMARY_CONFIG)
+def main(cfg: DictConfig) -> dict[str, Any]:
+    try:
+        return run(cfg)
+    except ConfigError as err:
+        print(f"[topomask] invalid config: {err}", file=sys.stderr)
+        sys.exit(2)
+
+
+if __name__ == "__main__":
+    main()
