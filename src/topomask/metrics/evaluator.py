@@ -219,7 +219,7 @@ def evaluate_modes(
     if progress:
         from tqdm import tqdm
 
-        iterator = tqdm(iterator, total=len(results), desc="evaluating frames", unit="frame")
+        iterator = tqdm(iterator, total=len(results), desc="evaluating frames", unit="frame", delay=1.0)
     for r in iterator:
         results[r.index] = r
     for r in results:
