@@ -26,7 +26,7 @@ import torch
 from torch import Tensor, nn
 
 from topomask.model.bev.backbone import FPN_STRIDES, IMAGENET_MEAN, IMAGENET_STD, ResNetFPN
-from topomask.model.bev.geometry import depth_bin_centres
+from topomask.model.bev.geometry import covering_depth_max, depth_bin_centres
 from topomask.model.bev.lidar import LidarVoxelEncoder, validate_lidar_sweep
 from topomask.model.bev.lift import DepthContextHead
 from topomask.model.bev.neck import BevNeck
@@ -70,7 +70,9 @@ class BevEncoder(nn.Module):
         weights: backbone weights, ``None`` | ``"imagenet"`` | a local state_dict path.
         fpn_channels: FPN width.
         lift_stride: PV level the depth distribution is predicted on (8, 16 or 32; BEVDet/LSS use 16).
-        depth_range: ``(d_min, d_max, d_step)`` metres of the depth bins (BEVDet: ``(1, 60, 1)``).
+        depth_min, depth_step: first depth-bin edge and bin size in metres (BEVDet: 1 and 1).
+        depth_max: last depth-bin edge; ``None`` = just past the farthest grid corner
+            (:func:`~topomask.model.bev.geometry.covering_depth_max`), so every range setting is covered.
         camera_channels: ``C_camera`` context channels per voxel.
         use_lidar: build the LiDAR branch (``sensor=camera_lidar``).
         lidar_vfe_channels, lidar_channels, lidar_convs: LiDAR encoder sizes (``C_lidar = lidar_channels``).
@@ -88,7 +90,9 @@ class BevEncoder(nn.Module):
         weights: str | None = None,
         fpn_channels: int = 256,
         lift_stride: int = 16,
-        depth_range: Sequence[float] = (1.0, 60.0, 1.0),
+        depth_min: float = 1.0,
+        depth_step: float = 1.0,
+        depth_max: float | None = None,
         camera_channels: int = 64,
         use_lidar: bool = False,
         lidar_vfe_channels: int = 16,
@@ -115,7 +119,9 @@ class BevEncoder(nn.Module):
         self.lift_stride = lift_stride
         self.pool_backend = pool_backend
         self.use_lidar = use_lidar
-        self.register_buffer("depths", depth_bin_centres(*depth_range), persistent=False)
+        if depth_max is None:
+            depth_max = covering_depth_max(grid, depth_min, depth_step)
+        self.register_buffer("depths", depth_bin_centres(depth_min, depth_max, depth_step), persistent=False)
         self.register_buffer("pixel_mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1), persistent=False)
         self.register_buffer("pixel_std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1), persistent=False)
         self.backbone = ResNetFPN(backbone, weights, fpn_channels)

@@ -17,6 +17,8 @@ Frames and units:
 
 from __future__ import annotations
 
+import math
+
 import torch
 from torch import Tensor
 
@@ -35,6 +37,18 @@ def depth_bin_centres(d_min: float, d_max: float, d_step: float) -> Tensor:
     if n < 1 or abs(n * d_step - (d_max - d_min)) > 1e-6:
         raise ValueError(f"depth range [{d_min}, {d_max}) m is not a whole number of {d_step} m bins")
     return d_min + (torch.arange(n, dtype=torch.float64) + 0.5) * d_step
+
+
+def covering_depth_max(grid: BevGrid, d_min: float, d_step: float, margin_m: float = 2.0) -> float:
+    """The smallest ``d_min + k d_step`` that reaches every grid cell: the farthest grid corner's horizontal
+    distance from the ego origin plus ``margin_m`` (cameras sit up to ~1.6 m from the origin in AV2).
+
+    Paper grid (+-50 x +-26 m) with ``d_min = d_step = 1``: 59 m (58 bins; BEVDet uses ``[1, 60)``);
+    the +-100 m grid gets 115 m.
+    """
+    corner = max(abs(grid.x_min), abs(grid.x_max)) ** 2 + max(abs(grid.y_min), abs(grid.y_max)) ** 2
+    bins = math.ceil((math.sqrt(corner) + margin_m - d_min) / d_step)
+    return d_min + bins * d_step
 
 
 def feature_pixel_centres(image_hw: tuple[int, int], feature_hw: tuple[int, int]) -> tuple[Tensor, Tensor]:

@@ -18,21 +18,49 @@ RING_CAMERAS = (
     "ring_side_left", "ring_side_right",
 )
 
-#: tiny grid: the paper's +-50 x +-26 m extent at 1 m cells, 5 Z bins of 4 m (ground in the [-2, 2) m bin).
-TINY_GRID = BevGrid(resolution=1.0, z_bins=5)
+
+
+def grid_for_range(
+    x_m: Sequence[float],
+    y_m: Sequence[float],
+    rows: int = 200,
+    cols: int = 104,
+    z_bins: int = 20,
+    z_m: Sequence[float] = (-10.0, 10.0),
+) -> BevGrid:
+    """A ``rows x cols`` grid over the perception range ``x_m`` (forward) x ``y_m`` (lateral), ego metres.
+
+    The cell size is ``(x_max - x_min) / rows``; the columns span ``cols`` cells centred on ``y_m``, so they
+    may add a lateral margin. The paper's grid is ``grid_for_range((-50, 50), (-25, 25))`` (0.5 m, y +-26 m:
+    ``BevGrid.paper()``); the +-100 m range at the same cell counts is ``BevGrid.long_range()`` (1 m, y +-52 m).
+    """
+    (x_min, x_max), (y_min, y_max) = (float(v) for v in x_m), (float(v) for v in y_m)
+    resolution = (x_max - x_min) / rows
+    margin = (cols * resolution - (y_max - y_min)) / 2
+    if margin < -1e-9:
+        raise ValueError(f"{cols} columns of {resolution} m do not cover the lateral range {list(y_m)} m")
+    return BevGrid(x_min=x_min, x_max=x_max, y_min=y_min - margin, y_max=y_max + margin, resolution=resolution,
+                   z_min=float(z_m[0]), z_max=float(z_m[1]), z_bins=z_bins)
+
+
+R50 = ((-50.0, 50.0), (-25.0, 25.0))
+#: tiny grid: the +-50 x +-26 m extent at 1 m cells (100 x 52), 5 Z bins of 4 m (ground in the [-2, 2) m bin).
+TINY_GRID = grid_for_range(*R50, rows=100, cols=52, z_bins=5)
 
 PRESETS: dict[str, dict[str, Any]] = {
-    # ResNet-50 + FPN-256, lift at 1/16 with BEVDet's 59 depth bins, 64 camera channels per voxel on the
-    # 200 x 104 x 20 grid, C_BEV = 256.
+    # ResNet-50 + FPN-256, lift at 1/16 with 1 m depth bins from 1 m to past the grid corner (58 bins at
+    # +-50 m), 64 camera channels per voxel on the 200 x 104 x 20 grid, C_BEV = 256.
     "paper": dict(
-        grid=BevGrid.paper(), backbone="resnet50", fpn_channels=256, lift_stride=16, depth_range=(1.0, 60.0, 1.0),
+        grid=grid_for_range(*R50), backbone="resnet50", fpn_channels=256, lift_stride=16, depth_min=1.0,
+        depth_step=1.0, depth_max=None,
         camera_channels=64, lidar_vfe_channels=16, lidar_channels=16, lidar_convs=2, bev_channels=256,
         collapse_kernel=1,
     ),
-    # ResNet-18 + FPN-64, lift at 1/8 (the synthetic 128 x 96 inputs give 16 x 12 lift maps), 30 depth bins of
-    # 2 m, 16 camera channels on 100 x 52 x 5, C_BEV = 64.
+    # ResNet-18 + FPN-64, lift at 1/8 (the synthetic 128 x 96 inputs give 16 x 12 lift maps), 2 m depth bins
+    # (29 at +-50 m), 16 camera channels on 100 x 52 x 5, C_BEV = 64.
     "tiny": dict(
-        grid=TINY_GRID, backbone="resnet18", fpn_channels=64, lift_stride=8, depth_range=(1.0, 61.0, 2.0),
+        grid=TINY_GRID, backbone="resnet18", fpn_channels=64, lift_stride=8, depth_min=1.0, depth_step=2.0,
+        depth_max=None,
         camera_channels=16, lidar_vfe_channels=8, lidar_channels=8, lidar_convs=1, bev_channels=64,
         collapse_kernel=1,
     ),

@@ -1,0 +1,32 @@
+# BEV encoder at the paper's size: ResNet-50 + FPN-256, multi-height-bin Lift-Splat (1 m depth bins, 64 channels
+# per voxel) on the 200 x 104 x 20 grid, C_BEV = 256 (supplementary "Architecture Hyperparameters").
+# Network inputs: ImagePreprocess.paper() (0.5x, top crops 178 / 19 px, 1024 x 736).
+# Mirrors topomask.model.bev.presets.PRESETS["paper"] (tests/model/bev/test_configs.py checks they agree).
+# The grid follows the `range` group (same cell counts: r100 doubles the cell size); cameras and the LiDAR
+# switch come from the `sensor` group (camera | camera_lidar).
+_target_: topomask.model.bev.BevEncoder
+grid:
+  _target_: topomask.model.bev.presets.grid_for_range
+  x_m: ${oc.select:range.x_m,[-50.0,50.0]}
+  y_m: ${oc.select:range.y_m,[-25.0,25.0]}
+  rows: 200
+  cols: 104
+  z_bins: 20
+  z_m: [-10.0, 10.0]
+camera_names: ${sensor.cameras}
+use_lidar: ${sensor.use_lidar}
+backbone: resnet50
+weights: null          # null | imagenet (torchvision download) | /path/to/resnet_state_dict.pth
+fpn_channels: 256
+lift_stride: 16
+depth_min: 1.0
+depth_step: 1.0
+depth_max: null        # null = just past the farthest grid corner
+camera_channels: 64
+lidar_vfe_channels: 16
+lidar_channels: 16
+lidar_convs: 2
+bev_channels: 256
+collapse_kernel: 1
+pool_backend: csr      # csr | index_add
+table_cache_size: 64
