@@ -76,6 +76,21 @@ def _mean(values: np.ndarray, n: int) -> float:
 
 
 @numba.njit(cache=True)
+def _boxes(points: np.ndarray, lengths: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Axis-aligned bounding boxes (N, 3) low and high corners of padded (N, K, 3) polylines."""
+    lo = np.empty((points.shape[0], 3))
+    hi = np.empty((points.shape[0], 3))
+    for i in range(points.shape[0]):
+        for d in range(3):
+            lo[i, d] = points[i, 0, d]
+            hi[i, d] = points[i, 0, d]
+            for a in range(1, lengths[i]):
+                lo[i, d] = min(lo[i, d], points[i, a, d])
+                hi[i, d] = max(hi[i, d], points[i, a, d])
+    return lo, hi
+
+
+@numba.njit(cache=True)
 def _lane_matrices(
     gt: np.ndarray,
     gt_len: np.ndarray,
@@ -92,11 +107,24 @@ def _lane_matrices(
     row_min = np.empty(kp)
     col_min = np.empty(kg)
     ca = np.empty((kg, kp))
+    gt_lo, gt_hi = _boxes(gt, gt_len)
+    pred_lo, pred_hi = _boxes(pred, pred_len)
     for i in range(gt.shape[0]):
         ng = gt_len[i]
         nc = gt_chamfer_len[i]
         for j in range(pred.shape[0]):
             npd = pred_len[j]
+            # Every point-to-curve minimum is at least the gap between the two bounding boxes, so
+            # Chamfer >= gap: pairs whose relaxed gap clears the 3 m prefilter (with a margin far
+            # above rounding) are decided without touching their points.
+            gap2 = 0.0
+            for d in range(3):
+                g = max(gt_lo[i, d] - pred_hi[j, d], pred_lo[j, d] - gt_hi[i, d], 0.0)
+                gap2 += g * g
+            if np.sqrt(gap2) * relax[i] > CHAMFER_PREFILTER_M + 1e-6:
+                chamfer_out[i, j] = UNMATCHED_DISTANCE
+                frechet_out[i, j] = UNMATCHED_DISTANCE
+                continue
             for a in range(ng):
                 for b in range(npd):
                     dx = pred[j, b, 0] - gt[i, a, 0]
@@ -136,10 +164,13 @@ def _lane_matrices(
                 frechet_out[i, j] = UNMATCHED_DISTANCE
 
 
-def _pad(polylines: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    """Stack (K_i, 3) polylines into a zero-padded (N, K_max, 3) float64 array plus lengths (N,)."""
-    lengths = np.array([len(p) for p in polylines], dtype=np.int64)
-    out = np.zeros((len(polylines), int(lengths.max(initial=1)), 3), dtype=np.float64)
+def _stack(polylines: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Stack (K_i, 3) polylines into an (N, K_max, 3) array, zero-padded, in their common dtype,
+    plus their lengths (N,)."""
+    lengths = np.fromiter((len(p) for p in polylines), dtype=np.int64, count=len(polylines))
+    if lengths.min() == lengths.max():
+        return np.stack(polylines), lengths
+    out = np.zeros((len(polylines), int(lengths.max()), 3), dtype=np.result_type(*polylines))
     for k, p in enumerate(polylines):
         out[k, : len(p)] = p
     return out, lengths
@@ -147,11 +178,16 @@ def _pad(polylines: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
 
 def relaxation_factors(gt_polylines: list[np.ndarray]) -> np.ndarray:
     """``max(0.5, 1 - 0.005 * d_i)`` per GT lane, ``d_i`` its smallest point norm (metres), shape (G,)."""
-    factors = np.empty(len(gt_polylines), dtype=np.float64)
-    for k, p in enumerate(gt_polylines):
-        ego_distance = float(np.sqrt(np.einsum("ij,ij->i", p, p)).min())
-        factors[k] = max(0.5, 1.0 - 5e-3 * ego_distance)
-    return factors
+    if not gt_polylines:
+        return np.zeros(0)
+    points, lengths = _stack(gt_polylines)
+    return _relaxation(points, lengths)
+
+
+def _relaxation(points: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    norms = np.sqrt(np.einsum("nki,nki->nk", points, points))
+    norms[np.arange(points.shape[1])[None, :] >= lengths[:, None]] = np.inf
+    return np.maximum(0.5, 1.0 - 5e-3 * norms.min(axis=1).astype(np.float64))
 
 
 def lane_distance_matrices(
@@ -172,11 +208,12 @@ def lane_distance_matrices(
     frechet = np.full((n_gt, n_pred), UNMATCHED_DISTANCE)
     if n_gt == 0 or n_pred == 0:
         return chamfer, frechet
-    gt, gt_len = _pad(gt_polylines)
-    closed = np.array([bool(np.all(p[0] == p[-1])) for p in gt_polylines])
-    gt_chamfer_len = gt_len - closed.astype(np.int64)
-    pred, pred_len = _pad(pred_polylines)
-    _lane_matrices(gt, gt_len, gt_chamfer_len, relaxation_factors(gt_polylines), pred, pred_len, chamfer, frechet)
+    gt, gt_len = _stack(gt_polylines)
+    last = gt[np.arange(n_gt), gt_len - 1]
+    gt_chamfer_len = gt_len - np.all(gt[:, 0] == last, axis=1)
+    pred, pred_len = _stack(pred_polylines)
+    _lane_matrices(gt.astype(np.float64), gt_len, gt_chamfer_len, _relaxation(gt, gt_len),
+                   pred.astype(np.float64), pred_len, chamfer, frechet)
     return chamfer, frechet
 
 

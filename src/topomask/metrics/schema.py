@@ -9,6 +9,7 @@ instance the evaluator cannot score is an error, not a skip.
 
 from __future__ import annotations
 
+import math
 import os
 import pickle
 from collections.abc import Mapping
@@ -70,15 +71,17 @@ def _where(source: str | None, token: Any) -> str:
     return f"{source + ': ' if source else ''}frame {token!r}"
 
 
-def _require(mapping: Any, key: str, where: str, expected: str = "") -> Any:
-    if not isinstance(mapping, Mapping):
-        raise EvaluationInputError(f"{where}: expected a dict{expected}, got {type(mapping).__name__}")
-    if key not in mapping:
-        raise EvaluationInputError(f"{where}: missing key {key!r}{expected}")
-    return mapping[key]
+def _require(mapping: Any, key: str, where: str) -> Any:
+    if type(mapping) is not dict and not isinstance(mapping, Mapping):
+        raise EvaluationInputError(f"{where}: expected a dict, got {type(mapping).__name__}")
+    try:
+        return mapping[key]
+    except KeyError:
+        raise EvaluationInputError(f"{where}: missing key {key!r}") from None
 
 
 def _points(value: Any, where: str, shape_last: tuple[int, ...], min_rows: int) -> np.ndarray:
+    """Check type and shape of one instance's points (finiteness is checked per frame, see ``_finite``)."""
     if not isinstance(value, np.ndarray):
         raise EvaluationInputError(f"{where}: 'points' must be a numpy array, got {type(value).__name__}")
     if value.ndim != 1 + len(shape_last) or value.shape[1:] != shape_last or value.shape[0] < min_rows:
@@ -86,9 +89,16 @@ def _points(value: Any, where: str, shape_last: tuple[int, ...], min_rows: int) 
         raise EvaluationInputError(
             f"{where}: 'points' must have shape (K >= {min_rows}, {dims}), got {value.shape}"
         )
-    if not np.issubdtype(value.dtype, np.number) or not np.all(np.isfinite(value)):
-        raise EvaluationInputError(f"{where}: 'points' must be finite numbers (found NaN/inf or non-numeric)")
+    if value.dtype.kind not in "fiu":
+        raise EvaluationInputError(f"{where}: 'points' must be numeric, got dtype {value.dtype}")
     return value
+
+
+def _finite(arrays: list[np.ndarray], wheres: list[str]) -> None:
+    """One vectorised NaN/inf check over a frame's instances; on failure, name the first bad one."""
+    if arrays and not np.isfinite(np.concatenate(arrays)).all():
+        bad = next(k for k, a in enumerate(arrays) if not np.isfinite(a).all())
+        raise EvaluationInputError(f"{wheres[bad]}: 'points' must be finite numbers (found NaN/inf)")
 
 
 def _confidence(item: Mapping[str, Any], where: str) -> float:
@@ -97,7 +107,7 @@ def _confidence(item: Mapping[str, Any], where: str) -> float:
         conf = float(value)
     except (TypeError, ValueError):
         raise EvaluationInputError(f"{where}: 'confidence' must be a number, got {value!r}") from None
-    if not np.isfinite(conf):
+    if not math.isfinite(conf):
         raise EvaluationInputError(f"{where}: 'confidence' must be finite, got {conf}")
     return conf
 
@@ -135,7 +145,7 @@ def parse_frame(token: Any, content: Any, *, is_prediction: bool, source: str | 
         raise EvaluationInputError(f"{where}: {TRAFFIC!r} must be a list, got {type(traffic_raw).__name__}")
 
     seen: dict[Any, str] = {}
-    lanes, lane_conf, lane_ids = [], [], []
+    lanes, lane_conf, lane_ids, lane_where = [], [], [], []
     for k, item in enumerate(lanes_raw):
         item_where = f"{where}, {LANE}[{k}]"
         lane_id = _require(item, "id", item_where)
@@ -146,10 +156,13 @@ def parse_frame(token: Any, content: Any, *, is_prediction: bool, source: str | 
         seen[lane_id] = "lane"
         lanes.append(_points(_require(item, "points", item_where), item_where, (3,), 1 if is_prediction else 2))
         lane_ids.append(lane_id)
+        lane_where.append(item_where)
         if is_prediction:
             lane_conf.append(_confidence(item, item_where))
 
-    boxes, attrs, te_conf = [], [], []
+    _finite(lanes, lane_where)
+
+    boxes, attrs, te_conf, te_where = [], [], [], []
     for k, item in enumerate(traffic_raw):
         item_where = f"{where}, {TRAFFIC}[{k}]"
         te_id = _require(item, "id", item_where)
@@ -159,6 +172,7 @@ def parse_frame(token: Any, content: Any, *, is_prediction: bool, source: str | 
                                        f"traffic elements of a frame; first used by a {seen[te_id]})")
         seen[te_id] = "traffic element"
         boxes.append(_points(_require(item, "points", item_where), item_where, (2,), 2))
+        te_where.append(item_where)
         if boxes[-1].shape[0] != 2:
             raise EvaluationInputError(f"{item_where}: 'points' must have shape (2, 2), got {boxes[-1].shape}")
         attr = _require(item, "attribute", item_where)
@@ -168,6 +182,7 @@ def parse_frame(token: Any, content: Any, *, is_prediction: bool, source: str | 
         if is_prediction:
             te_conf.append(_confidence(item, item_where))
 
+    _finite(boxes, te_where)
     n_lanes, n_te = len(lanes), len(boxes)
     if is_prediction or TOPO_LCLC in content:
         lclc = _matrix(_require(content, TOPO_LCLC, where), where, TOPO_LCLC, (n_lanes, n_lanes), is_prediction)
