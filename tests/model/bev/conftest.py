@@ -1,0 +1,9 @@
+"""Seed every BEV encoder test (determinism on CPU)."""
+
+import pytest
+import torch
+
+
+@pytest.fixture(autouse=True)
+def _seed() -> None:
+    torch.manual_seed(0)
