@@ -70,7 +70,7 @@ def _is_tensor(x: Any) -> bool:
 
 def decode_masks(mask_prob: Any, labels: Any, offsets: Any | None, heights: Any | None, grid: BevGrid, *,
                  variant: str = "P4+arc", tau: float = 0.95, proposal: str = "multi", n_points: int = 11,
-                 n_dense: int = 100, z_fallback: float = 0.0) -> tuple[Any, Any]:
+                 n_dense: int = 100, z_fallback: float = 0.0, fit_axis: str = "label") -> tuple[Any, Any]:
     """Decode all queries of one frame into 3D centerlines.
 
     Args:
@@ -86,6 +86,8 @@ def decode_masks(mask_prob: Any, labels: Any, offsets: Any | None, heights: Any 
         n_points: N output points per centerline.
         n_dense: linspace samples of the fitted path before arc-length resampling.
         z_fallback: height in metres of every point when ``heights`` is None.
+        fit_axis: ``label`` (the paper) or ``principal`` (fit and sort along the proposals' principal
+            axis; our extension for turning lanes, see :class:`DecodeOptions`).
 
     Returns:
         ``(points, valid)``: float32 ``(Q, N, 3)`` ego-frame metres ordered start to end along the
@@ -99,7 +101,7 @@ def decode_masks(mask_prob: Any, labels: Any, offsets: Any | None, heights: Any 
             variant / proposal name.
     """
     options = DecodeOptions(variant=variant, tau=tau, proposal=proposal, n_points=n_points, n_dense=n_dense,
-                            z_fallback=z_fallback)
+                            z_fallback=z_fallback, fit_axis=fit_axis)
     return decode_with_options(mask_prob, labels, offsets, heights, grid, options)
 
 
@@ -107,6 +109,11 @@ def decode_with_options(mask_prob: Any, labels: Any, offsets: Any | None, height
                         options: DecodeOptions) -> tuple[Any, Any]:
     """:func:`decode_masks` with a prepared :class:`DecodeOptions` (for the harness's re-decoding sweeps)."""
     check_decode_shapes(mask_prob, labels, offsets, heights, grid)
+    inputs = {"mask_prob": mask_prob, "labels": labels, "offsets": offsets, "heights": heights}
+    kinds = {name: "tensor" if _is_tensor(a) else "array" for name, a in inputs.items() if a is not None}
+    if len(set(kinds.values())) > 1:
+        described = ", ".join(f"{name}: {kind}" for name, kind in kinds.items())
+        raise ValueError(f"decode: inputs must be all numpy arrays or all torch tensors, got {described}")
     if _is_tensor(mask_prob):
         from topomask.raster.decode_torch import decode_masks_torch
 

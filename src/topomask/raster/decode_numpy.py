@@ -18,6 +18,7 @@ from topomask.raster.polyline import arc_resample_into
 
 ERR_NONE, ERR_PROB, ERR_OFFSET, ERR_HEIGHT = 0, 1, 2, 3
 _MIN_HALF_RANGE = 1e-6
+_ISOTROPIC_M4 = 1e-12
 
 
 @numba.njit(cache=True)
@@ -166,8 +167,54 @@ def _regularize(pts: np.ndarray, label: int, n_lines: int, degree: int, arc: boo
 
 
 @numba.njit(cache=True)
+def _principal_frame(pts: np.ndarray, label: int) -> tuple[float, float, float, float]:
+    """Centroid ``(m0, m1)`` and unit principal axis ``(e0, e1)`` of the points' xy, oriented along the label.
+
+    The axis is the major eigenvector of the 2 x 2 covariance; it falls back to the label's axis when the
+    covariance is isotropic (one point, a disc). Its sign makes ``e . d_label >= 0``.
+    """
+    n = pts.shape[0]
+    m0, m1 = pts[:, 0].mean(), pts[:, 1].mean()
+    a = b = c = 0.0
+    for k in range(n):
+        dx, dy = pts[k, 0] - m0, pts[k, 1] - m1
+        a += dx * dx
+        b += dx * dy
+        c += dy * dy
+    a, b, c = a / n, b / n, c / n
+    d0 = (1.0 if label == 0 else -1.0) if label <= 1 else 0.0
+    d1 = 0.0 if label <= 1 else (1.0 if label == 2 else -1.0)
+    if (a - c) * (a - c) + 4.0 * b * b <= _ISOTROPIC_M4:
+        return m0, m1, d0, d1
+    theta = 0.5 * np.arctan2(2.0 * b, a - c)
+    e0, e1 = np.cos(theta), np.sin(theta)
+    if e0 * d0 + e1 * d1 < 0.0:
+        e0, e1 = -e0, -e1
+    return m0, m1, e0, e1
+
+
+@numba.njit(cache=True)
+def _regularize_in_principal_frame(pts: np.ndarray, label: int, n_lines: int, degree: int, arc: bool,
+                                   fit_height: bool, n_points: int, n_dense: int, out: np.ndarray) -> None:
+    """:func:`_regularize` with the fit's independent variable along the points' principal axis (then back to xy)."""
+    m0, m1, e0, e1 = _principal_frame(pts, label)
+    rot = np.empty_like(pts)
+    for k in range(pts.shape[0]):
+        dx, dy = pts[k, 0] - m0, pts[k, 1] - m1
+        rot[k, 0] = dx * e0 + dy * e1
+        rot[k, 1] = -dx * e1 + dy * e0
+        rot[k, 2] = pts[k, 2]
+    tmp = np.empty_like(out)
+    _regularize(rot, 0, n_lines, degree, arc, fit_height, n_points, n_dense, tmp)
+    for k in range(n_points):
+        out[k, 0] = m0 + tmp[k, 0] * e0 - tmp[k, 1] * e1
+        out[k, 1] = m1 + tmp[k, 0] * e1 + tmp[k, 1] * e0
+        out[k, 2] = tmp[k, 2]
+
+
+@numba.njit(cache=True)
 def _decode_kernel(prob, labels, selected, offsets, heights, use_offsets, use_heights, tau, multi, degree, arc,
-                   n_points, n_dense, x_max, y_max, res, z_min, z_span, z_fallback):
+                   principal, n_points, n_dense, x_max, y_max, res, z_min, z_span, z_fallback):
     n_q, height, width = prob.shape
     out = np.zeros((n_q, n_points, 3))
     valid = np.zeros(n_q, dtype=np.bool_)
@@ -231,7 +278,10 @@ def _decode_kernel(prob, labels, selected, offsets, heights, use_offsets, use_he
             pts[k, 0] = x_max - (buf[k, 0] + 0.5) * res
             pts[k, 1] = y_max - (buf[k, 1] + 0.5) * res
             pts[k, 2] = z_min + buf[k, 2] * z_span if use_heights else z_fallback
-        _regularize(pts, label, n_lines, degree, arc, use_heights, n_points, n_dense, out[q])
+        if principal:
+            _regularize_in_principal_frame(pts, label, n_lines, degree, arc, use_heights, n_points, n_dense, out[q])
+        else:
+            _regularize(pts, label, n_lines, degree, arc, use_heights, n_points, n_dense, out[q])
         valid[q] = True
     return out, valid, -1, ERR_NONE
 
@@ -257,7 +307,8 @@ def decode_masks_numpy(mask_prob: np.ndarray, labels: np.ndarray, offsets: np.nd
     hts = dummy[:, 0] if heights is None else np.ascontiguousarray(heights)
     out, valid, err_q, err = _decode_kernel(
         prob, labels, selected, off, hts, off is not dummy, heights is not None, float(options.tau),
-        options.proposal_kind == "multi", options.degree, options.arc, int(options.n_points), int(options.n_dense),
+        options.proposal_kind == "multi", options.degree, options.arc, options.fit_axis == "principal",
+        int(options.n_points), int(options.n_dense),
         float(grid.x_max), float(grid.y_max), float(grid.resolution), float(grid.z_min),
         float(grid.z_max - grid.z_min), float(options.z_fallback))
     if err != ERR_NONE:

@@ -40,6 +40,7 @@ VARIANTS: dict[str, tuple[int, bool]] = {
 """Variant name -> (polynomial degree of the 2D path fit, 0 for no fit; arc-length resampling)."""
 
 PROPOSALS = ("multi", "single", "none")
+FIT_AXES = ("label", "principal")
 _INTEGER_DTYPES = {"int8", "int16", "int32", "int64", "uint8", "uint16", "uint32", "uint64"}
 _PROPOSAL_ALIASES = {"multi": "multi", "multiple": "multi", "single": "single", "none": "none"}
 
@@ -66,6 +67,10 @@ class DecodeOptions:
         n_dense: linspace samples of the fitted path before the arc-length resampling (``*+arc`` only).
         z_fallback: height in ego metres given to every point when no height map is passed (the
             ego ground plane, z = 0, what a 2D mask method such as TopoMaskV2 outputs).
+        fit_axis: ``label`` (the paper: y = f(x) for UP / DOWN, x = f(y) for LEFT / RIGHT, and the
+            output sorted by the label's axis) or ``principal`` (our extension, not in the paper:
+            the same fits and sort in the frame of the proposals' principal axis, oriented along the
+            label, so a 90-degree turn is a single-valued function with bounded slope).
     """
 
     variant: str = "P4+arc"
@@ -74,6 +79,7 @@ class DecodeOptions:
     n_points: int = 11
     n_dense: int = 100
     z_fallback: float = 0.0
+    fit_axis: str = "label"
 
     def __post_init__(self) -> None:
         key = str(self.variant).lower().replace("_", "+")
@@ -82,6 +88,8 @@ class DecodeOptions:
                              "none, P2, P3, arc, P3+arc, P4+arc")
         if str(self.proposal).lower() not in _PROPOSAL_ALIASES:
             raise ValueError(f"decode: unknown proposal {self.proposal!r}; expected multi, single or none")
+        if self.fit_axis not in FIT_AXES:
+            raise ValueError(f"decode: unknown fit_axis {self.fit_axis!r}; expected label or principal")
         if not 0.0 < float(self.tau) <= 1.0:
             raise ValueError(f"decode: tau must be in (0, 1], got {self.tau}")
         if int(self.n_points) < 2 or int(self.n_dense) < 2:

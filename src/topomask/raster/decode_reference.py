@@ -75,19 +75,48 @@ def decode_query_reference(prob: np.ndarray, label: int, offsets: np.ndarray | N
     else:
         z = np.full(len(xy), options.z_fallback)
     points = np.concatenate([xy, z[:, None]], axis=1)
+    if options.fit_axis == "principal":
+        mean, axis = principal_frame(points, label)
+        normal = np.array([-axis[1], axis[0]])
+        local = np.stack([(points[:, :2] - mean) @ axis, (points[:, :2] - mean) @ normal, points[:, 2]], axis=1)
+        fitted = _regularize(local, QuadDirection.UP, n_lines_of(rows, cols, along_x), heights is not None, options)
+        return np.concatenate([mean + fitted[:, :1] * axis + fitted[:, 1:2] * normal, fitted[:, 2:]], axis=1)
+    return _regularize(points, label, n_lines_of(rows, cols, along_x), heights is not None, options)
+
+
+def n_lines_of(rows: np.ndarray, cols: np.ndarray, along_x: bool) -> int:
+    """Number of mask rows (UP / DOWN) or columns (LEFT / RIGHT) with a foreground pixel."""
+    return len(np.unique(rows if along_x else cols))
+
+
+def principal_frame(points: np.ndarray, label: int) -> tuple[np.ndarray, np.ndarray]:
+    """Centroid (2,) and unit major axis (2,) of the xy covariance, along the label (label axis if isotropic)."""
+    mean = points[:, :2].mean(axis=0)
+    direction = {QuadDirection.UP: (1.0, 0.0), QuadDirection.DOWN: (-1.0, 0.0), QuadDirection.LEFT: (0.0, 1.0),
+                 QuadDirection.RIGHT: (0.0, -1.0)}[QuadDirection(label)]
+    cov = np.cov((points[:, :2] - mean).T, bias=True).reshape(2, 2)
+    if (cov[0, 0] - cov[1, 1]) ** 2 + 4 * cov[0, 1] ** 2 <= 1e-12:
+        return mean, np.array(direction)
+    eigval, eigvec = np.linalg.eigh(cov)
+    axis = eigvec[:, np.argmax(eigval)]
+    return mean, -axis if axis @ np.array(direction) < 0 else axis
+
+
+def _regularize(points: np.ndarray, label: int, n_lines: int, has_heights: bool, options: DecodeOptions) -> np.ndarray:
+    """Fit, sample, resample and sort one query's proposals ``(K, 3)`` -> ``(N, 3)``."""
     n = options.n_points
+    along_x = QuadDirection(label).along_x
     if options.degree == 0:
         ordered = sort_by_direction(points, label)
         if options.arc:
             return sort_by_direction(interp_arc(ordered, n), label)
         return ordered[np.floor(np.arange(n) * (len(ordered) - 1) / (n - 1) + 0.5).astype(int)]
-    n_lines = len(np.unique(rows if along_x else cols))
     t, u = (points[:, 0], points[:, 1]) if along_x else (points[:, 1], points[:, 0])
     coef = np.polyfit(t, u, min(options.degree, n_lines - 1))
     t_s = np.linspace(t.min(), t.max(), options.n_dense if options.arc else n)
     u_s = np.polyval(coef, t_s)
     x_s, y_s = (t_s, u_s) if along_x else (u_s, t_s)
-    if heights is not None:
+    if has_heights:
         powers = np.arange(1, min(HEIGHT_SURFACE_DEGREE, n_lines - 1) + 1)
 
         def design(x: np.ndarray, y: np.ndarray) -> np.ndarray:

@@ -16,6 +16,37 @@ from topomask.raster.decode_options import HEIGHT_SURFACE_DEGREE, RIDGE, DecodeO
 from topomask.raster.grid import BevGrid
 
 _MIN_HALF_RANGE = 1e-6
+_ISOTROPIC_M4 = 1e-12
+
+
+def _principal_frames(pts: torch.Tensor, group: torch.Tensor, labels: torch.Tensor,
+                      count: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per-query centroid ``(Qv, 2)`` and unit principal axis ``(Qv, 2)`` oriented along the label (numba twin)."""
+    n_q, dt, dev = len(labels), pts.dtype, pts.device
+    cnt = count.clamp(min=1).to(dt)
+    mean = torch.zeros((n_q, 2), dtype=dt, device=dev).index_add_(0, group, pts[:, :2]) / cnt[:, None]
+    d = pts[:, :2] - mean[group]
+    prods = torch.stack([d[:, 0] * d[:, 0], d[:, 0] * d[:, 1], d[:, 1] * d[:, 1]], 1)
+    a, b, c = (torch.zeros((n_q, 3), dtype=dt, device=dev).index_add_(0, group, prods) / cnt[:, None]).unbind(1)
+    label_dir = torch.tensor([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]], dtype=dt, device=dev)[labels]
+    theta = 0.5 * torch.atan2(2.0 * b, a - c)
+    e = torch.stack([torch.cos(theta), torch.sin(theta)], 1)
+    e = torch.where(((e * label_dir).sum(1) < 0)[:, None], -e, e)
+    isotropic = (a - c) * (a - c) + 4.0 * b * b <= _ISOTROPIC_M4
+    return mean, torch.where(isotropic[:, None], label_dir, e)
+
+
+def _to_frame(points: torch.Tensor, mean: torch.Tensor, e: torch.Tensor) -> torch.Tensor:
+    """xy of ``points`` (..., 3) into the frame (t along e, u along e rotated +90 degrees); z kept."""
+    dx, dy = points[..., 0] - mean[..., 0], points[..., 1] - mean[..., 1]
+    return torch.stack([dx * e[..., 0] + dy * e[..., 1], -dx * e[..., 1] + dy * e[..., 0], points[..., 2]], -1)
+
+
+def _from_frame(points: torch.Tensor, mean: torch.Tensor, e: torch.Tensor) -> torch.Tensor:
+    """The inverse of :func:`_to_frame`."""
+    t, u = points[..., 0], points[..., 1]
+    return torch.stack([mean[..., 0] + t * e[..., 0] - u * e[..., 1], mean[..., 1] + t * e[..., 1] + u * e[..., 0],
+                        points[..., 2]], -1)
 
 
 def _direction_key(points: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
@@ -204,11 +235,20 @@ def decode_masks_torch(mask_prob: torch.Tensor, labels: torch.Tensor, offsets: t
         z = torch.full_like(r, options.z_fallback)
     pts = torch.stack([grid.x_max - (r + 0.5) * grid.resolution, grid.y_max - (c + 0.5) * grid.resolution, z], 1)
     count = torch.bincount(group, minlength=len(sel))
+    fit_labels = lab
+    if options.fit_axis == "principal":
+        mean, axis = _principal_frames(pts, group, lab, count)
+        pts = _to_frame(pts, mean[group], axis[group])
+        fit_labels = torch.zeros_like(lab)
     if options.degree == 0:
-        res = _raw_points(pts, group, lab, count, options) if len(pts) else torch.zeros((len(sel), n, 3), device=dev)
+        res = _raw_points(pts, group, fit_labels, count, options) if len(pts) else \
+            torch.zeros((len(sel), n, 3), dtype=dt, device=dev)
     else:
-        res = _fit_and_sample(pts, group, lab, n_lines, count, heights is not None, options.z_fallback, options)
-    res = _sort_rows_by_direction(res.to(dt), lab)
+        res = _fit_and_sample(pts, group, fit_labels, n_lines, count, heights is not None, options.z_fallback,
+                              options)
+    res = _sort_rows_by_direction(res.to(dt), fit_labels)
+    if options.fit_axis == "principal":
+        res = _from_frame(res, mean[:, None], axis[:, None])
     ok = count > 0
     out[sel[ok]] = res[ok].to(torch.float32)
     valid[sel] = ok
