@@ -11,7 +11,7 @@ defaults:
   - split: original
   - range: r50
   - optional sensor: camera
-  - optional bev: default
+  - optional bev: tiny
   - optional model: tiny
   - optional attention: bda
   - optional matcher: ml1m

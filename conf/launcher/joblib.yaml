@@ -1,6 +1,6 @@
 # @package _global_
 # Parallel local jobs. Select on the command line (`launcher=joblib`), never inside a swept config
-# (hydra#2946). Each job caps its BLAS/OpenMP threads; on GPUs give each job its own device.
+# (hydra#2946). On GPUs give each job its own device (hydra.job.env_set CUDA_VISIBLE_DEVICES).
 defaults:
   - override /hydra/launcher: joblib
   - override /callbacks: batch
@@ -8,4 +8,6 @@ hydra:
   launcher:
     n_jobs: 2
     backend: loky
-    inner_max_num_threads: 1
+    # cap BLAS / OpenMP threads per job with extras.torch_threads (plugin 1.2 has no inner_max_num_threads)
+extras:
+  torch_threads: 1

@@ -5,7 +5,8 @@ decoder / ground_truth / evaluator) with real training, real checkpoints and rea
 the harness's skip / resume / cache / record logic is exercised end to end in seconds. It stands in
 for topomask's own stack only in these tests.
 
-Extra config (``+toy.*``): ``step_sleep_s`` slows each optimisation step (kill test); the
+Extra config (``+toy.*``): ``step_sleep_s`` slows each optimisation step (kill test), ``fail_split`` makes the
+model builder raise for that split (failed-job test); the
 environment variable ``TOPOMASK_TOY_COUNTER`` names a file that gets one line per network batch in
 ``predict_step`` (cache test).
 """
@@ -103,6 +104,8 @@ def datamodule(cfg: DictConfig) -> ToyDataModule:
 
 
 def module(cfg: DictConfig) -> ToyModule:
+    if _toy(cfg, "fail_split", None) == cfg.split.name:
+        raise RuntimeError(f"toy failure requested for split {cfg.split.name}")
     return ToyModule(lr=float(_toy(cfg, "lr", 0.5)), step_sleep_s=float(_toy(cfg, "step_sleep_s", 0.0)))
 
 

@@ -13,7 +13,7 @@ from typing import Any
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
-from topomask.harness.sweeps import compose_cell, composer, expand
+from topomask.harness.sweeps import compose_cell, composer, expand, varying_overrides
 from topomask.harness.validate import validate
 
 log = logging.getLogger(__name__)
@@ -42,8 +42,12 @@ class SweepSummary(Callback):
         from topomask.harness.status import cell_status
 
         rows = [(cell, cell_status(cell)) for cell in _master_cells(config)]
-        width = max((len(" ".join(c.overrides)) for c, _ in rows), default=10)
-        lines = [f"  {' '.join(c.overrides):<{width}}  {s.state.value:<8} {s.detail}" for c, s in rows]
+        names = varying_overrides([cell.overrides for cell, _ in rows])
+        width = max((len(name) for name in names), default=10)
+        lines = [
+            f"  {name:<{width}}  {status.state.value:<8} {status.detail.splitlines()[0] if status.detail else ''}"
+            for name, (_, status) in zip(names, rows)
+        ]
         counts: dict[str, int] = {}
         for _, status in rows:
             counts[status.state.value] = counts.get(status.state.value, 0) + 1

@@ -14,19 +14,24 @@ from typing import Any
 import lightning.pytorch as pl
 import torch
 from hydra.utils import instantiate
-from lightning.pytorch.callbacks import ModelCheckpoint
+from lightning.pytorch.callbacks import ModelCheckpoint, ProgressBar
 from omegaconf import DictConfig, OmegaConf
 
 from topomask.harness.jobs import CHECKPOINT_DIR
 
 
 def build_callbacks(cfg: DictConfig, job_dir: Path) -> list[pl.Callback]:
-    """Instantiate every non-null ``cfg.callbacks`` entry; ModelCheckpoints get the pinned dirpath."""
+    """Instantiate every non-null ``cfg.callbacks`` entry; ModelCheckpoints get the pinned dirpath.
+
+    Progress-bar callbacks are dropped when ``trainer.enable_progress_bar`` is false.
+    """
     callbacks: list[pl.Callback] = []
     for name, node in (cfg.get("callbacks") or {}).items():
         if node is None or "_target_" not in node:
             continue
         callback = instantiate(node)
+        if isinstance(callback, ProgressBar) and not cfg.trainer.get("enable_progress_bar", True):
+            continue
         if isinstance(callback, ModelCheckpoint):
             callback.dirpath = str(job_dir / CHECKPOINT_DIR)
         if not isinstance(callback, pl.Callback):

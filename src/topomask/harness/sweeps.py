@@ -79,3 +79,9 @@ def sweep_cells(name: str | None, overrides: Sequence[str] = ()) -> list[Cell]:
     base = [f"sweeps={name}"] if name else []
     with composer():
         return [compose_cell(base + job) for job in expand(params, overrides)]
+
+
+def varying_overrides(jobs: Sequence[Sequence[str]]) -> list[str]:
+    """Short names of jobs: only the overrides that differ between them (``default`` if none)."""
+    common = set(jobs[0]).intersection(*map(set, jobs[1:])) if len(jobs) > 1 else set()
+    return [" ".join(o for o in job if o not in common) or "default" for job in jobs]

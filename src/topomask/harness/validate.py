@@ -86,7 +86,7 @@ def validate(cfg: DictConfig, choices: Mapping[str, str | None]) -> None:
         if selected is None or selected not in options or group not in cfg:
             raise _choice_error(group, selected, options)
     for key in ("root",):
-        if key in cfg.data and OmegaConf.is_missing(cfg.data, key):
+        if key in list(cfg.data) and OmegaConf.is_missing(cfg.data, key):
             raise ConfigError(
                 f"data.{key} is required for data={choices.get('data')}: pass data.{key}=/path/to/the/dataset"
             )

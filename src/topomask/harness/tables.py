@@ -1,0 +1,201 @@
+"""Table specs and the records -> table pipeline behind ``python -m topomask.report``.
+
+Each sweep file carries a ``report:`` block (a :class:`TableSpec`): which fields form the rows and
+the columns, which records to keep, the labels and the highlighting. The table is a pure function
+of the sweep's cells and their ``final_metrics.json`` records (DomainBed's ``collect_results``
+pattern): every record is flattened to tidy rows (one per output type x topology mode x metric,
+plus the cell's own fields such as split or τ), filtered, then averaged over seeds (mean, sample
+std, count).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import pandas as pd
+from omegaconf import DictConfig, OmegaConf
+
+from topomask.harness.status import cell_record
+from topomask.harness.sweeps import Cell
+
+RECORD_FIELDS = ("output_type", "topology", "metric")
+
+
+class MissingCellsError(RuntimeError):
+    """Some cells of a table have no record yet."""
+
+
+@dataclass(frozen=True)
+class TableSpec:
+    """The ``report:`` block of a sweep file.
+
+    Attributes:
+        name: output file stem (``reports/<name>.{csv,tex,md,png}``).
+        caption: what the table shows (Markdown heading, figure title).
+        paper_label: the paper's ``\\label`` of the table this sweep regenerates.
+        rows / columns: tidy fields forming the row index and the (possibly nested) columns.
+        fields: cell fields taken from the composed config, ``{field: "config.path"}`` or
+            ``{field: "choice:<group>"}`` for a config-group choice.
+        where: filters ``{field: value | [values]}`` on the tidy rows.
+        order / labels: display order per field (``order["<f1>/<f2>"]`` orders multi-field rows by
+            their joined values) and display labels per value.
+        scale: ``{metric: factor}``; metrics default to x100 (fractions -> percent).
+        highlight: ``best`` / ``second`` LaTeX commands (null to skip), ranked per column.
+        group_rows_by: rank within groups of rows sharing these fields (e.g. split, range).
+        lower_is_better: metrics where lower wins.
+        relative_gain: optional ``{label, metric, over, base}`` column: percent gain of each row
+            over the row with ``over == base`` in the same group.
+        quoted: rows quoted from the paper, ``[{label, values: {"col/sub": number}}]``; shown
+            below the measured rows, marked and never ranked.
+        notes: extra footnote lines.
+    """
+
+    name: str
+    caption: str
+    rows: tuple[str, ...]
+    columns: tuple[str, ...]
+    paper_label: str = ""
+    fields: Mapping[str, str] = field(default_factory=dict)
+    where: Mapping[str, Any] = field(default_factory=dict)
+    order: Mapping[str, Sequence[Any]] = field(default_factory=dict)
+    labels: Mapping[str, str] = field(default_factory=dict)
+    scale: Mapping[str, float] = field(default_factory=dict)
+    highlight: Mapping[str, str | None] = field(default_factory=lambda: {"best": "textbf", "second": "underline"})
+    group_rows_by: tuple[str, ...] = ()
+    lower_is_better: tuple[str, ...] = ()
+    relative_gain: Mapping[str, str] | None = None
+    quoted: tuple[Mapping[str, Any], ...] = ()
+    notes: tuple[str, ...] = ()
+
+    @classmethod
+    def from_config(cls, node: DictConfig | Mapping[str, Any], source: str) -> TableSpec:
+        data = OmegaConf.to_container(node, resolve=False) if isinstance(node, DictConfig) else dict(node)
+        for key in ("name", "caption", "rows", "columns"):
+            if key not in data:
+                fields = list(cls.__dataclass_fields__)
+                raise ValueError(f"{source}: report.{key} is required (table spec fields: {fields})")
+        unknown = set(data) - set(cls.__dataclass_fields__)
+        if unknown:
+            raise ValueError(f"{source}: unknown report field(s) {sorted(unknown)}")
+        for key in ("rows", "columns", "group_rows_by", "lower_is_better", "quoted", "notes"):
+            if key in data:
+                value = data[key]
+                data[key] = tuple([value] if isinstance(value, str) else value)
+        return cls(**data)
+
+    def label(self, value: Any) -> str:
+        return str(self.labels.get(str(value), value))
+
+    def metric_scale(self, metric: str) -> float:
+        return float(self.scale.get(metric, 100.0))
+
+
+def cell_fields(spec: TableSpec, cell: Cell) -> dict[str, Any]:
+    """The cell's own fields (split, τ, experiment, seed, ...) per ``spec.fields``."""
+    out: dict[str, Any] = {"seed": cell.cfg.get("seed")}
+    for name, path in spec.fields.items():
+        if path.startswith("choice:"):
+            out[name] = cell.choices.get(path.removeprefix("choice:"))
+        else:
+            out[name] = OmegaConf.select(cell.cfg, path, default=None)
+    return out
+
+
+def record_rows(metrics: Mapping[str, Any], kind: str) -> list[dict[str, Any]]:
+    """Tidy rows of a record's metrics (train / eval: nested by output type and mode)."""
+    if kind == "prepare":
+        return [{"metric": m, "value": v} for m, v in metrics.items() if isinstance(v, (int, float, bool))]
+    rows = []
+    for output_type, modes in metrics.items():
+        for mode, values in modes.items():
+            for metric, value in values.items():
+                rows.append({"output_type": output_type, "topology": mode, "metric": metric, "value": float(value)})
+    return rows
+
+
+def collect(spec: TableSpec, cells: Sequence[Cell]) -> tuple[pd.DataFrame, list[Cell]]:
+    """Tidy frame of every record of ``cells`` that passes ``spec.where``, and the cells lacking one."""
+    rows: list[dict[str, Any]] = []
+    missing: list[Cell] = []
+    for cell in cells:
+        record = cell_record(cell)
+        if record is None:
+            missing.append(cell)
+            continue
+        base = cell_fields(spec, cell)
+        rows.extend(base | row for row in record_rows(record.metrics, record.kind))
+    tidy = pd.DataFrame(rows)
+    for key, wanted in spec.where.items():
+        if tidy.empty:
+            break
+        if key not in tidy:
+            raise ValueError(f"report.where: no field {key!r}; fields: {sorted(tidy.columns)}")
+        values = list(wanted) if isinstance(wanted, (list, tuple)) else [wanted]
+        tidy = tidy[tidy[key].isin(values)]
+    return tidy.reset_index(drop=True), missing
+
+
+def aggregate(spec: TableSpec, tidy: pd.DataFrame) -> pd.DataFrame:
+    """Mean / std / n over seeds per (rows, columns) key, values scaled per metric."""
+    keys = list(spec.rows) + list(spec.columns)
+    missing = [k for k in keys if k not in tidy.columns]
+    if missing:
+        raise ValueError(f"table {spec.name}: fields {missing} not in the records; fields: {sorted(tidy.columns)}")
+    scaled = tidy.copy()
+    scaled["value"] = [v * spec.metric_scale(m) for v, m in zip(scaled["value"], scaled["metric"])]
+    grouped = scaled.groupby(keys, sort=False, dropna=False)["value"]
+    return grouped.agg(mean="mean", std="std", n="count").reset_index()
+
+
+def _ordered(spec: TableSpec, field_name: str, present: Sequence[Any]) -> list[Any]:
+    order = [v for v in spec.order.get(field_name, []) if v in set(present)]
+    return order + [v for v in dict.fromkeys(present) if v not in order]
+
+
+def pivot(spec: TableSpec, agg: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """(mean, std) tables: rows and columns in ``spec.order``, raw values (not labels)."""
+    tables = []
+    for stat in ("mean", "std"):
+        table = agg.pivot_table(index=list(spec.rows), columns=list(spec.columns), values=stat, aggfunc="first",
+                                dropna=False, sort=False)
+        row_order = pd.MultiIndex.from_product([_ordered(spec, f, agg[f]) for f in spec.rows], names=spec.rows)
+        col_order = pd.MultiIndex.from_product([_ordered(spec, f, agg[f]) for f in spec.columns], names=spec.columns)
+        table = table.reindex(index=row_order if len(spec.rows) > 1 else row_order.get_level_values(0),
+                              columns=col_order if len(spec.columns) > 1 else col_order.get_level_values(0))
+        tables.append(table)
+    mean, std = tables
+    present = set(agg.groupby(list(spec.rows), sort=False).size().index)
+    rows = [i for i in mean.index if i in present]
+    joined_order = spec.order.get("/".join(spec.rows))
+    if joined_order and len(spec.rows) > 1:
+        position = {key: n for n, key in enumerate(joined_order)}
+        rows.sort(key=lambda i: position.get("/".join(map(str, i)), len(position)))
+    mean = mean.loc[rows]
+    std = std.loc[rows]
+    if spec.relative_gain:
+        mean, std = _with_relative_gain(spec, mean, std)
+    return mean, std
+
+
+def _with_relative_gain(spec: TableSpec, mean: pd.DataFrame, std: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Append the percent gain of each row over its group's ``over == base`` row."""
+    gain = dict(spec.relative_gain or {})
+    over, base, metric, label = gain["over"], gain["base"], gain["metric"], gain["label"]
+    level = list(spec.rows).index(over)
+    values = []
+    for index in mean.index:
+        key = list(index) if isinstance(index, tuple) else [index]
+        if key[level] == base:
+            values.append(float("nan"))
+            continue
+        ref = tuple([*key[:level], base, *key[level + 1:]])
+        ref_key = ref if len(ref) > 1 else ref[0]
+        reference = mean.at[ref_key, metric] if ref_key in mean.index else float("nan")
+        values.append(100.0 * (mean.at[index, metric] / reference - 1.0))
+    mean = mean.copy()
+    std = std.copy()
+    mean[label] = values
+    std[label] = float("nan")
+    return mean, std

@@ -1,0 +1,106 @@
+"""``python -m topomask.report``: regenerate paper tables from the run records.
+
+    python -m topomask.report sweeps=split_wise             # reports/split_wise.{csv,tex,md,png}
+    python -m topomask.report sweeps=split_wise seed=0,1,2  # the same cells over three seeds (mean ± std)
+    python -m topomask.report --all                         # every sweeps/*.yaml
+    python -m topomask.report --status sweeps=split_wise    # done / running / failed / missing per cell
+    python -m topomask.report sweeps=threshold --allow-partial   # '--' for cells without a record
+
+Arguments with ``=`` are the same overrides the sweep was run with (``run``'s command line minus
+``-m``), so the report finds exactly the jobs the sweep launched. Tables come from the records
+(``final_metrics.json``), never from logger files. Missing cells fail the report, listing them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from topomask.harness.jobs import JobState
+from topomask.harness.render import bar_chart, to_csv, to_latex, to_markdown
+from topomask.harness.status import cell_status
+from topomask.harness.sweeps import Cell, sweep_cells, sweep_file, varying_overrides
+from topomask.harness.tables import MissingCellsError, TableSpec, aggregate, collect, pivot
+from topomask.harness.validate import ConfigError, group_options
+from topomask.io import write_bytes_atomic
+
+
+def _spec(name: str) -> TableSpec:
+    sweep = sweep_file(name)
+    if "report" not in sweep:
+        raise ConfigError(f"sweeps/{name}.yaml has no report: block (table spec)")
+    return TableSpec.from_config(sweep.report, source=f"sweeps/{name}.yaml")
+
+
+def status_lines(cells: list[Cell]) -> list[str]:
+    """One line per cell: its varying overrides, state and detail."""
+    names = varying_overrides([c.overrides for c in cells])
+    width = max((len(n) for n in names), default=8)
+    lines = []
+    for name, cell in zip(names, cells):
+        status = cell_status(cell)
+        detail = status.detail.splitlines()[0] if status.detail else ""
+        lines.append(f"{name:<{width}}  {status.state.value:<8} {detail}".rstrip())
+    return lines
+
+
+def build_table(name: str, overrides: list[str], out_dir: Path, allow_partial: bool) -> dict[str, Path]:
+    """Write ``<out_dir>/<table>.{csv,tex,md,png}`` for sweep ``name``; returns the paths."""
+    spec = _spec(name)
+    cells = sweep_cells(name, overrides)
+    tidy, missing = collect(spec, cells)
+    if missing and not allow_partial:
+        listing = "\n  ".join(status_lines(missing))
+        raise MissingCellsError(
+            f"table {name}: {len(missing)} of {len(cells)} cells have no record (run "
+            f"`python -m topomask.run sweeps={name} {' '.join(overrides)}` or pass --allow-partial):\n  {listing}"
+        )
+    if tidy.empty:
+        raise MissingCellsError(f"table {name}: no records at all for its {len(cells)} cells")
+    agg = aggregate(spec, tidy)
+    mean, std = pivot(spec, agg)
+    stem = out_dir / spec.name
+    paths = {
+        "csv": write_bytes_atomic(stem.with_suffix(".csv"), to_csv(agg).encode()),
+        "tex": write_bytes_atomic(stem.with_suffix(".tex"), to_latex(spec, mean, std).encode()),
+        "md": write_bytes_atomic(stem.with_suffix(".md"), to_markdown(spec, mean, std).encode()),
+    }
+    paths["png"] = bar_chart(spec, mean, std, stem.with_suffix(".png"))
+    return paths
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m topomask.report", description=__doc__.split("\n")[0])
+    parser.add_argument("overrides", nargs="*", help="sweeps=<table> plus the sweep's overrides")
+    parser.add_argument("--all", action="store_true", help="every table in sweeps/")
+    parser.add_argument("--status", action="store_true", help="list each cell as done / running / failed / missing")
+    parser.add_argument("--allow-partial", action="store_true", help="render missing cells as '--'")
+    parser.add_argument("--out", type=Path, default=Path("reports"), help="output folder (default: ./reports)")
+    args = parser.parse_args(argv)
+    tables = [o.split("=", 1)[1] for o in args.overrides if o.startswith("sweeps=")]
+    overrides = [o for o in args.overrides if not o.startswith("sweeps=")]
+    if args.all:
+        tables = [t for t in group_options("sweeps") if "report" in sweep_file(t)]
+    if not tables:
+        parser.error(f"give sweeps=<table> or --all; tables: {', '.join(group_options('sweeps'))}")
+    failed = 0
+    for name in tables:
+        try:
+            if args.status:
+                cells = sweep_cells(name, overrides)
+                lines = status_lines(cells)
+                done = sum(cell_status(c).state is JobState.DONE for c in cells)
+                print(f"== {name}: {done}/{len(cells)} done")
+                print("\n".join(lines))
+                continue
+            paths = build_table(name, overrides, args.out, args.allow_partial)
+            print(f"[topomask] {name}: " + " ".join(str(p) for p in paths.values()))
+        except (MissingCellsError, ConfigError, ValueError) as err:
+            print(f"[topomask] {name}: {err}", file=sys.stderr)
+            failed += 1
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,22 @@
+# @package _global_
+# Paper Table "proposal_configurations": offset-refinement mechanisms of the mask head.
+# Eval-time only: one training (the default model on split=original), re-decoded three times from
+# its cached raw outputs (the network runs once).
+#   python -m topomask.run sweeps=proposal_configurations && python -m topomask.report sweeps=proposal_configurations
+sweep_name: proposal_configurations
+hydra:
+  mode: MULTIRUN
+  sweeper:
+    params:
+      decode.proposals: none,single,multiple
+report:
+  name: proposal_configurations
+  caption: Offset refinement mechanisms (mask head, remapped TOP_ll)
+  paper_label: "table: proposal_configurations"
+  fields: {proposals: decode.proposals}
+  rows: [proposals]
+  columns: [metric]
+  where: {output_type: mask, topology: remapped, metric: [DET_l, DET_l_ch, TOP_ll, OLS_l]}
+  order: {proposals: [none, single, multiple], metric: [DET_l, DET_l_ch, TOP_ll, OLS_l]}
+  labels: {proposals: Configuration, none: Baseline (No Prediction), single: Single Proposal,
+           multiple: Multiple Proposals}

@@ -1,0 +1,45 @@
+"""Training runs are keyed by their training-relevant config only."""
+
+from __future__ import annotations
+
+from topomask.harness.hashing import eval_hash, train_hash
+from topomask.harness.sweeps import compose_cell, composer, sweep_cells
+
+
+def _hashes(*overrides: str) -> tuple[str, str]:
+    with composer():
+        cfg = compose_cell(list(overrides)).cfg
+    trained = train_hash(cfg)
+    return trained, eval_hash(cfg, trained)
+
+
+def test_eval_time_keys_do_not_change_the_training_hash() -> None:
+    base_train, base_eval = _hashes()
+    for override in ("decode.tau=0.5", "topology=remapped", "logger=tensorboard", "launcher=joblib",
+                     "sweep_name=other", "trainer.enable_progress_bar=false", "paths.runs_dir=/elsewhere"):
+        assert _hashes(override)[0] == base_train, override
+    assert _hashes("decode.tau=0.5")[1] != base_eval
+
+
+def test_training_keys_change_the_training_hash() -> None:
+    base = _hashes()[0]
+    for override in ("split=near", "seed=1", "range=r100", "trainer.max_steps=7", "sensor=camera_lidar"):
+        assert _hashes(override)[0] != base, override
+
+
+def test_the_same_training_is_shared_between_tables() -> None:
+    """split_wise(original) == sensor table(original, camera, r50) == the default run."""
+    split_wise = {c.cfg.split.name: train_hash(c.cfg) for c in sweep_cells("split_wise")}
+    sensor = {
+        (c.cfg.split.name, c.cfg.sensor.name, c.cfg.range.name): train_hash(c.cfg)
+        for c in sweep_cells("sensor_modalities_long_range")
+    }
+    thresholds = {train_hash(c.cfg) for c in sweep_cells("threshold")}
+    assert split_wise["original"] == sensor[("original", "camera", "r50")] == _hashes()[0]
+    assert split_wise["near"] == sensor[("near", "camera", "r50")]
+    assert thresholds == {_hashes()[0]}
+
+
+def test_override_order_and_explicit_defaults_do_not_matter() -> None:
+    assert _hashes("split=near", "seed=3")[0] == _hashes("seed=3", "split=near")[0]
+    assert _hashes("split=original", "range=r50")[0] == _hashes()[0]

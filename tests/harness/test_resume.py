@@ -1,0 +1,83 @@
+"""Acceptance: a 3-job sweep killed with SIGKILL mid second job resumes exactly on rerun."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+from conftest import TOY, run_cli, toy_env
+
+from topomask.harness.jobs import train_dir
+from topomask.harness.sweeps import sweep_cells
+
+# 8 batches per epoch; checkpoints at epoch ends, so a resumed run replays nothing.
+SWEEP = ["-m", "seed=0,1,2", *TOY, "trainer.max_steps=32", "checkpoint_every_n_steps=8", "+toy.step_sleep_s=0.08"]
+
+
+def _records(runs: Path) -> dict[str, dict]:
+    return {p.parent.name: json.loads(p.read_text()) for p in sorted((runs / "train").glob("*/final_metrics.json"))}
+
+
+def _step(ckpt: Path) -> int:
+    return int(torch.load(ckpt, map_location="cpu", weights_only=False)["global_step"])
+
+
+@pytest.mark.slow
+def test_sigkill_mid_second_job_then_rerun_skips_resumes_and_runs(
+    tmp_path: Path, toy_runs: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    cells = sweep_cells(None, SWEEP[1:])
+    dirs = [train_dir(cell.cfg) for cell in cells]
+    assert len(set(dirs)) == 3
+
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "topomask.run", *SWEEP],
+        cwd=tmp_path, env=toy_env(tmp_path), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    ckpt = dirs[1] / "checkpoints" / "last.ckpt"
+    deadline = time.monotonic() + 240
+    try:
+        while not (ckpt.is_file() and _step(ckpt) >= 8 and (dirs[0] / "final_metrics.json").is_file()):
+            assert proc.poll() is None, "the sweep ended before it could be killed"
+            assert time.monotonic() < deadline, "the second job never checkpointed"
+            time.sleep(0.05)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    killed_at = _step(ckpt)
+    assert 8 <= killed_at < 32
+    assert not (dirs[1] / "final_metrics.json").exists()
+    assert not dirs[2].exists() or not (dirs[2] / "final_metrics.json").exists()
+
+    rerun = run_cli(SWEEP, tmp_path)
+    records = _records(toy_runs)
+    assert sorted(records) == sorted(d.name for d in dirs)  # no lost, no duplicate records
+    first, second, third = (records[d.name] for d in dirs)
+    assert "SKIP training" in rerun.stdout and str(dirs[0]) in rerun.stdout
+    assert first["resumed_from_step"] is None
+    assert second["resumed_from_step"] == killed_at
+    assert third["resumed_from_step"] is None
+    assert [r["steps"] for r in (first, second, third)] == [32, 32, 32]
+    attempts = [json.loads((d / "attempts.json").read_text()) for d in dirs]
+    assert [len(a) for a in attempts] == [1, 2, 1]
+    assert len(list(toy_runs.glob("train/*/eval/*/final_metrics.json"))) == 3
+
+    clean = tmp_path / "clean"
+    clean.mkdir()
+    run_cli(SWEEP, clean)
+    reference = _records(clean / "runs")
+    assert sorted(reference) == sorted(records)  # same config hashes in both sweeps
+    for key, record in records.items():
+        for output_type, modes in record["metrics"].items():
+            for mode, values in modes.items():
+                for metric, value in values.items():
+                    expected = reference[key]["metrics"][output_type][mode][metric]
+                    assert value == pytest.approx(expected, abs=1e-6), (key, output_type, mode, metric)
