@@ -36,10 +36,10 @@ def main(gt_path: str, pred_path: str) -> None:
     gt = io.pickle_load(gt_path)
     pred = io.pickle_load(pred_path)
     load_s = time.perf_counter() - start
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     metrics = ev.evaluate(gt, pred, verbose=False)["OpenLane-V2 Score"]
-    evaluate_s = time.perf_counter() - start
-    start = time.perf_counter()
+    evaluate_s, evaluate_cpu_s = time.perf_counter() - start, time.process_time() - cpu
+    start, cpu = time.perf_counter(), time.process_time()
     gts = {t: gt[t]["annotation"] for t in gt}
     preds = {t: pred["results"][t]["predictions"] for t in gt}
     chamfer = {}
@@ -50,10 +50,10 @@ def main(gt_path: str, pred_path: str) -> None:
         chamfer[t] = pairwise(g, p, chamfer_distance, mask=mask, relax=True)
     det_l_ch = ev._mAP_over_threshold(gts, preds, chamfer, [0.5, 1.0, 1.5], "lane_centerline",
                                       lambda _: True, False).mean()
-    chamfer_s = time.perf_counter() - start
+    chamfer_s, chamfer_cpu_s = time.perf_counter() - start, time.process_time() - cpu
     out = {k: float(metrics[k]) for k in ("DET_l", "DET_t", "TOP_ll", "TOP_lt")}
     out.update(DET_l_ch=float(det_l_ch), load_s=load_s, evaluate_s=evaluate_s, det_l_ch_s=chamfer_s,
-               numpy=np.__version__)
+               evaluate_cpu_s=evaluate_cpu_s, det_l_ch_cpu_s=chamfer_cpu_s, numpy=np.__version__)
     print(json.dumps(out))
 
 

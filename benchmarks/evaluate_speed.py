@@ -102,12 +102,17 @@ def run_devkit(python: Path, gt_path: Path, pred_path: Path) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def time_ours(gt_path: Path, pred_path: Path, workers: int) -> tuple[float, dict]:
+def time_ours(gt: dict, pred: dict, workers: int, repeats: int = 3) -> tuple[float, float, dict]:
+    """Best-of-``repeats`` wall and CPU seconds of ``evaluate`` on in-memory inputs (as the devkit is timed)."""
     from topomask.metrics import evaluate
 
-    start = time.perf_counter()
-    metrics = evaluate(gt_path, pred_path, "v1.1", workers=workers)
-    return time.perf_counter() - start, metrics
+    best_wall = best_cpu = float("inf")
+    for _ in range(repeats):
+        wall, cpu = time.perf_counter(), time.process_time()
+        metrics = evaluate(gt, pred, "v1.1", workers=workers)
+        best_wall = min(best_wall, time.perf_counter() - wall)
+        best_cpu = min(best_cpu, time.process_time() - cpu)
+    return best_wall, best_cpu, metrics
 
 
 def peak_heap_mb(n_frames: int) -> float:
@@ -149,20 +154,27 @@ def main() -> None:
         n_gt = np.mean([len(f["annotation"]["lane_centerline"]) for f in gt.values()])
         n_pred = np.mean([len(f["predictions"]["lane_centerline"]) for f in pred["results"].values()])
         print(f"case: {args.frames} frames, {n_gt:.1f} GT lanes and {n_pred:.1f} predictions per frame")
-        del gt, pred
-        time_ours(gt_path, pred_path, 1)  # JIT warm-up (numba's on-disk cache makes later processes fast too)
-        ours_s, ours = time_ours(gt_path, pred_path, 1)
-        ours2_s, ours2 = time_ours(gt_path, pred_path, 2)
+        time_ours(gt, pred, 1, repeats=1)  # JIT warm-up (numba's on-disk cache makes later processes fast too)
+        ours_s, ours_cpu, ours = time_ours(gt, pred, 1)
+        ours2_s, _, ours2 = time_ours(gt, pred, 2)
         assert ours2 == ours, "workers changed the result"
-        print(f"topomask, 1 process : {ours_s:7.2f} s  ({1000 * ours_s / args.frames:.2f} ms/frame, all metrics)")
+        start = time.perf_counter()
+        from topomask.metrics import evaluate
+
+        evaluate(gt_path, pred_path)
+        with_load_s = time.perf_counter() - start
+        del gt, pred
+        print(f"topomask, 1 process : {ours_s:7.2f} s wall, {ours_cpu:.2f} s CPU  "
+              f"({1000 * ours_s / args.frames:.2f} ms/frame, all metrics; {with_load_s:.2f} s with pickle loading)")
         print(f"topomask, 2 workers : {ours2_s:7.2f} s  (scaling x{ours_s / ours2_s:.2f} on {os.cpu_count()} cores)")
         if not args.skip_devkit:
             dk = run_devkit(python, gt_path, pred_path)
             devkit_s = dk["evaluate_s"] + dk["det_l_ch_s"]
+            devkit_cpu = dk["evaluate_cpu_s"] + dk["det_l_ch_cpu_s"]
             print(f"devkit (NumPy {dk['numpy']}) evaluate() without F-score: {dk['evaluate_s']:7.2f} s, "
                   f"+ authors' DET_l_ch: {dk['det_l_ch_s']:7.2f} s  ({1000 * devkit_s / args.frames:.1f} ms/frame)")
-            print(f"speed-up, one process: x{devkit_s / ours_s:.0f}  (devkit evaluate() alone: "
-                  f"x{dk['evaluate_s'] / ours_s:.0f})")
+            print(f"speed-up, one process: x{devkit_s / ours_s:.0f} wall, x{devkit_cpu / ours_cpu:.0f} CPU  "
+                  f"(devkit evaluate() alone: x{dk['evaluate_s'] / ours_s:.0f} wall)")
             worst = max(abs(ours[k] - dk[k]) for k in ("DET_l", "DET_l_ch", "TOP_ll", "DET_t", "TOP_lt"))
             print(f"largest metric difference to the devkit: {worst:.2e}")
     small, large = peak_heap_mb(50), peak_heap_mb(200)
