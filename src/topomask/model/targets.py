@@ -48,6 +48,10 @@ class LaneTargets:
         """A copy on ``device``."""
         return LaneTargets(**{f.name: getattr(self, f.name).to(device) for f in fields(self)})
 
+    def pin_memory(self) -> LaneTargets:
+        """A copy in pinned host memory (called by DataLoader when ``pin_memory=True``)."""
+        return LaneTargets(**{f.name: getattr(self, f.name).pin_memory() for f in fields(self)})
+
     @classmethod
     def from_frame_targets(cls, frame_targets: object, topology: np.ndarray) -> LaneTargets:
         """Convert ``topomask.raster.FrameTargets`` (numpy) plus the ``topology_lclc`` matrix."""
