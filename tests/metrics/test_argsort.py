@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from tests.metrics.argsort_cases import reference_arrays
-from topomask.metrics.argsort import argsort_descending, argsort_numpy123
+from topomask.metrics.argsort import _aheapsort, argsort_descending, argsort_numpy123
 
 REFERENCE = Path(__file__).with_name("data") / "numpy123_argsort.npz"
 
@@ -18,10 +18,24 @@ def test_matches_numpy_1_23_5_on_tied_arrays() -> None:
     recorded = np.load(REFERENCE)
     checked = 0
     for name, values in reference_arrays():
-        expected = recorded[name]
-        np.testing.assert_array_equal(argsort_descending(values), expected, err_msg=name)
+        np.testing.assert_array_equal(argsort_descending(values), recorded[name], err_msg=name)
         checked += 1
-    assert checked == len(recorded.files) == 160
+    assert checked == 160
+
+
+def test_heapsort_fallback_matches_numpy_1_23_5() -> None:
+    """The depth-limit fallback (rare on real data) equals NumPy 1.23.5's ``kind="heapsort"``."""
+    recorded = np.load(REFERENCE)
+    checked = 0
+    for name, values in reference_arrays():
+        if f"{name}_heapsort" not in recorded:
+            continue
+        checked += 1
+        v = -np.asarray(values, dtype=np.float64)
+        order = np.arange(len(v))
+        _aheapsort(v, order, 0, len(v))
+        np.testing.assert_array_equal(order, recorded[f"{name}_heapsort"], err_msg=name)
+    assert checked == 152
 
 
 def test_reference_orders_ties_unstably() -> None:

@@ -28,43 +28,33 @@ def _less(a: float, b: float) -> bool:
     return a < b or (b != b and a == a)
 
 
+@numba.njit(cache=True, inline="always")
+def _sift_down(v: np.ndarray, tosort: np.ndarray, base: int, i: int, n: int) -> None:
+    """Move ``tosort[base + i]`` down the 1-based max-heap ``tosort[base + 1 : base + n + 1]``."""
+    tmp = tosort[base + i]
+    j = i << 1
+    while j <= n:
+        if j < n and _less(v[tosort[base + j]], v[tosort[base + j + 1]]):
+            j += 1
+        if _less(v[tmp], v[tosort[base + j]]):
+            tosort[base + i] = tosort[base + j]
+            i = j
+            j += j
+        else:
+            break
+    tosort[base + i] = tmp
+
+
 @numba.njit(cache=True)
 def _aheapsort(v: np.ndarray, tosort: np.ndarray, lo: int, n: int) -> None:
     """NumPy 1.23 ``aheapsort_``: sorts ``tosort[lo:lo + n]`` (indices into ``v``) in place."""
-    # NumPy's heapsort works on a 1-based view ``a = tosort + lo - 1``.
-    base = lo - 1
-    i = n >> 1
-    while i > 0:
-        tmp = tosort[base + i]
-        j = i << 1
-        k = i
-        while j <= n:
-            if j < n and _less(v[tosort[base + j]], v[tosort[base + j + 1]]):
-                j += 1
-            if _less(v[tmp], v[tosort[base + j]]):
-                tosort[base + k] = tosort[base + j]
-                k = j
-                j += j
-            else:
-                break
-        tosort[base + k] = tmp
-        i -= 1
+    base = lo - 1  # NumPy's heapsort works on the 1-based view ``a = tosort + lo - 1``
+    for i in range(n >> 1, 0, -1):
+        _sift_down(v, tosort, base, i, n)
     while n > 1:
-        tmp = tosort[base + n]
-        tosort[base + n] = tosort[base + 1]
+        tosort[base + n], tosort[base + 1] = tosort[base + 1], tosort[base + n]
         n -= 1
-        i = 1
-        j = 2
-        while j <= n:
-            if j < n and _less(v[tosort[base + j]], v[tosort[base + j + 1]]):
-                j += 1
-            if _less(v[tmp], v[tosort[base + j]]):
-                tosort[base + i] = tosort[base + j]
-                i = j
-                j += j
-            else:
-                break
-        tosort[base + i] = tmp
+        _sift_down(v, tosort, base, 1, n)
 
 
 @numba.njit(cache=True)

@@ -129,6 +129,17 @@ def _matrix(value: Any, where: str, name: str, shape: tuple[int, int], is_predic
     return value
 
 
+def _unique_id(item: Any, where: str, index: int, seen: dict[Any, str], kind: str) -> tuple[Any, str]:
+    """Read an instance's id, reject duplicates within the frame, and return ``(id, where)``."""
+    instance_id = _require(item, "id", f"{where}[{index}]")
+    item_where = f"{where} id {instance_id!r}"
+    if instance_id in seen:
+        raise EvaluationInputError(f"{item_where}: duplicate id (ids must be unique across lanes and "
+                                   f"traffic elements of a frame; first used by a {seen[instance_id]})")
+    seen[instance_id] = kind
+    return instance_id, item_where
+
+
 def parse_frame(token: Any, content: Any, *, is_prediction: bool, source: str | None = None) -> Frame:
     """Validate one frame's ``annotation`` (GT) or ``predictions`` dict into a :class:`Frame`.
 
@@ -147,13 +158,7 @@ def parse_frame(token: Any, content: Any, *, is_prediction: bool, source: str | 
     seen: dict[Any, str] = {}
     lanes, lane_conf, lane_ids, lane_where = [], [], [], []
     for k, item in enumerate(lanes_raw):
-        item_where = f"{where}, {LANE}[{k}]"
-        lane_id = _require(item, "id", item_where)
-        item_where = f"{where}, {LANE} id {lane_id!r}"
-        if lane_id in seen:
-            raise EvaluationInputError(f"{item_where}: duplicate id (ids must be unique across lanes and "
-                                       f"traffic elements of a frame; first used by a {seen[lane_id]})")
-        seen[lane_id] = "lane"
+        lane_id, item_where = _unique_id(item, f"{where}, {LANE}", k, seen, "lane")
         lanes.append(_points(_require(item, "points", item_where), item_where, (3,), 1 if is_prediction else 2))
         lane_ids.append(lane_id)
         lane_where.append(item_where)
@@ -164,13 +169,7 @@ def parse_frame(token: Any, content: Any, *, is_prediction: bool, source: str | 
 
     boxes, attrs, te_conf, te_where = [], [], [], []
     for k, item in enumerate(traffic_raw):
-        item_where = f"{where}, {TRAFFIC}[{k}]"
-        te_id = _require(item, "id", item_where)
-        item_where = f"{where}, {TRAFFIC} id {te_id!r}"
-        if te_id in seen:
-            raise EvaluationInputError(f"{item_where}: duplicate id (ids must be unique across lanes and "
-                                       f"traffic elements of a frame; first used by a {seen[te_id]})")
-        seen[te_id] = "traffic element"
+        _, item_where = _unique_id(item, f"{where}, {TRAFFIC}", k, seen, "traffic element")
         boxes.append(_points(_require(item, "points", item_where), item_where, (2,), 2))
         te_where.append(item_where)
         if boxes[-1].shape[0] != 2:

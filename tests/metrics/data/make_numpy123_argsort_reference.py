@@ -1,4 +1,4 @@
-"""Regenerate ``numpy123_argsort.npz``: NumPy 1.23.5's ``np.argsort`` on tie-heavy arrays.
+"""Regenerate ``numpy123_argsort.npz``: NumPy 1.23.5's ``np.argsort`` (quicksort and heapsort) on tie-heavy arrays.
 
 Run it with a Python whose NumPy is 1.23.x (the official OpenLane-V2 devkit's pin), e.g. a side venv:
 ``python -m venv /tmp/np123 && /tmp/np123/bin/pip install numpy==1.23.5 &&
@@ -16,6 +16,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from argsort_cases import reference_arrays
 
 assert np.__version__.startswith("1.23"), f"needs NumPy 1.23.x, got {np.__version__}"
-out = {name: np.argsort(-values).astype(np.int32) for name, values in reference_arrays()}
+out = {}
+for name, values in reference_arrays():
+    out[name] = np.argsort(-values).astype(np.int32)
+    if len(values) <= 5000:
+        out[f"{name}_heapsort"] = np.argsort(-values, kind="heapsort").astype(np.int32)
 np.savez_compressed(Path(__file__).with_name("numpy123_argsort.npz"), **out)
 print(f"wrote {len(out)} permutations")
