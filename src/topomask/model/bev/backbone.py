@@ -50,7 +50,10 @@ def load_resnet(depth: str, weights: str | os.PathLike[str] | None) -> nn.Module
     state = torch.load(path, map_location="cpu", weights_only=True)
     if isinstance(state, dict) and "state_dict" in state:
         state = state["state_dict"]
-    missing, unexpected = net.load_state_dict(state, strict=False)
+    try:
+        missing, unexpected = net.load_state_dict(state, strict=False)
+    except RuntimeError as err:  # shape mismatches (e.g. a ResNet-18 file for a ResNet-50)
+        raise RuntimeError(f"backbone weights {path} do not fit {depth}: {str(err)[:300]}") from None
     missing = [k for k in missing if not k.startswith("fc.")]
     if missing or unexpected:
         raise RuntimeError(
