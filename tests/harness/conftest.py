@@ -35,11 +35,13 @@ def toy_env(tmp_path: Path) -> dict[str, str]:
     return env
 
 
-def run_cli(args: list[str], tmp_path: Path, check: bool = True, **kwargs) -> subprocess.CompletedProcess:
-    """``python -m topomask.run <args>`` in ``tmp_path`` with the toy environment."""
+def run_cli(
+    args: list[str], tmp_path: Path, check: bool = True, env: dict[str, str] | None = None
+) -> subprocess.CompletedProcess:
+    """``python -m topomask.run <args>`` in ``tmp_path`` with the toy environment (or ``env``)."""
     proc = subprocess.run(
         [sys.executable, "-m", "topomask.run", *args],
-        cwd=tmp_path, env=toy_env(tmp_path), capture_output=True, text=True, timeout=300, **kwargs,
+        cwd=tmp_path, env=env or toy_env(tmp_path), capture_output=True, text=True, timeout=300,
     )
     if check and proc.returncode != 0:
         raise AssertionError(f"exit {proc.returncode}\nstdout:\n{proc.stdout}\nstderr:\n{proc.stderr}")

@@ -1,0 +1,39 @@
+"""Acceptance: an eval-only sweep over 5 thresholds runs the network zero times after the first."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from conftest import TOY, run_cli, toy_env
+
+
+def test_threshold_sweep_re_decodes_cached_raw_outputs(tmp_path: Path) -> None:
+    counter = tmp_path / "network_calls.txt"
+    env_extra = {"TOPOMASK_TOY_COUNTER": str(counter)}
+    env = toy_env(tmp_path) | env_extra
+
+    run_cli(TOY, tmp_path, env=env)  # train + evaluate once: the only network pass
+    first_pass = counter.read_text().splitlines()
+    assert len(first_pass) == 4  # 16 val frames / batch 4
+
+    sweep = ["-m", "task=eval", "decode.tau=0.1,0.3,0.5,0.7,0.9", *TOY]
+    run_cli(sweep, tmp_path, env=env)
+    assert counter.read_text().splitlines() == first_pass  # zero network calls after the first
+
+    records = [json.loads(p.read_text()) for p in (tmp_path / "runs").glob("train/*/eval/*/final_metrics.json")]
+    evals = [r for r in records if r["config"]["decode"]["tau"] in (0.1, 0.3, 0.5, 0.7, 0.9)]
+    assert len(evals) == 5
+    assert all(r["network_batches"] == 0 for r in evals)
+    assert len({r["train_hash"] for r in records}) == 1
+    mask_det = {r["config"]["decode"]["tau"]: r["metrics"]["mask"]["v1.1"]["DET_l"] for r in evals}
+    assert len(set(mask_det.values())) > 1  # really re-decoded under each τ
+
+    rerun = run_cli(sweep, tmp_path, env=env)
+    assert rerun.stdout.count("SKIP evaluation") == 5
+
+
+def test_eval_without_a_trained_run_fails_clearly(tmp_path: Path) -> None:
+    proc = run_cli(["task=eval", *TOY], tmp_path, check=False)
+    assert proc.returncode != 0
+    assert "no finished training run to evaluate" in proc.stderr

@@ -1,0 +1,42 @@
+"""A failed job is recorded and reported; the rest of the sweep goes on; a rerun retries it."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from conftest import TOY, run_cli
+
+import topomask.report as report
+
+
+def test_failed_job_is_reported_and_the_sweep_goes_on(tmp_path: Path) -> None:
+    sweep = ["-m", "split=original,near,farA", "+toy.fail_split=near", *TOY]
+    proc = run_cli(sweep, tmp_path)
+    log = proc.stdout + proc.stderr
+    assert "job split=near" in log and "toy failure requested for split near" in log
+    assert "sweep summary: 2 done, 1 failed" in proc.stdout
+    runs = tmp_path / "runs"
+    assert len(list(runs.glob("train/*/final_metrics.json"))) == 2
+    failed = list(runs.glob("train/*/failed.json"))
+    assert len(failed) == 1
+    assert "toy failure requested" in json.loads(failed[0].read_text())["error"]
+    assert not list(runs.glob("train/*/running.json"))
+
+    rerun = run_cli([a for a in sweep if not a.startswith("+toy.fail_split")], tmp_path)
+    assert "sweep summary: 3 done" in rerun.stdout
+    assert rerun.stdout.count("SKIP training") == 2
+    assert not list(runs.glob("train/*/failed.json"))
+
+
+def test_status_lists_done_failed_and_missing(tmp_path: Path, toy_runs: Path, capsys) -> None:
+    run_cli(["-m", "split=original,near", "+toy.fail_split=near", *TOY], tmp_path)
+    code = report.main(["--status", "sweeps=split_wise", "+toy.fail_split=near", *TOY])
+    out = capsys.readouterr().out
+    assert code == 0
+    lines = {line.split()[0]: line for line in out.splitlines() if line.startswith("split=")}
+    assert "done" in lines["split=original"].split()
+    assert "failed" in lines["split=near"].split() and "toy failure requested" in lines["split=near"]
+    for split in ("farA", "farB", "farC"):
+        assert "missing" in lines[f"split={split}"].split()
+    assert "== split_wise: 1/5 done" in out

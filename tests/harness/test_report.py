@@ -1,0 +1,108 @@
+"""Reports from a fixture record set: golden LaTeX, pdflatex compile, seeds, missing cells."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+import topomask.report as report
+from topomask.harness.records import RunRecord, write_record
+from topomask.harness.status import cell_record_dir
+from topomask.harness.sweeps import Cell, sweep_cells
+from topomask.harness.tables import MissingCellsError
+
+GOLDEN = Path(__file__).resolve().parent / "golden"
+OUTPUT_BASE = {"bezier": 0.434, "mask": 0.408, "fusion": 0.425}
+SPLIT_DROP = {"original": 0.0, "near": 0.156, "farA": 0.212, "farB": 0.225, "farC": 0.156}
+MODE_FACTOR = {"v1.1": 0.5, "remapped": 1.0, "fixed": 1.1}
+METRIC_SHIFT = {"DET_l": -0.02, "DET_l_ch": 0.03, "TOP_ll": -0.1, "OLS_l": 0.0}
+
+
+def _metrics(cell: Cell) -> dict:
+    """Deterministic fixture metrics from the cell's fields (fractions, as the evaluator gives)."""
+    seed_shift = 0.004 * int(cell.cfg.seed)
+    out: dict = {}
+    for output_type, base in OUTPUT_BASE.items():
+        for mode, factor in MODE_FACTOR.items():
+            out.setdefault(output_type, {})[mode] = {
+                metric: (base - SPLIT_DROP[cell.cfg.split.name] + shift) * (factor if metric == "TOP_ll" else 1.0)
+                + seed_shift
+                for metric, shift in METRIC_SHIFT.items()
+            }
+    return out
+
+
+def _write_fixture(cells: list[Cell]) -> None:
+    for cell in cells:
+        job = cell_record_dir(cell)
+        record = RunRecord(kind="eval", config_hash=job.name, config={}, seed=int(cell.cfg.seed), git={},
+                           metrics=_metrics(cell), timings_s={}, hardware={})
+        write_record(job, record)
+
+
+@pytest.fixture
+def fixture_reports(toy_runs: Path, tmp_path: Path) -> Path:
+    _write_fixture(sweep_cells("split_wise", ["seed=0,1"]))
+    _write_fixture(sweep_cells("metric_modes"))
+    out = tmp_path / "reports"
+    assert report.main(["sweeps=split_wise", "seed=0,1", "--out", str(out)]) == 0
+    assert report.main(["sweeps=metric_modes", "--out", str(out)]) == 0
+    return out
+
+
+@pytest.mark.parametrize("table", ["split_wise", "metric_modes"])
+def test_latex_matches_the_golden_file(fixture_reports: Path, table: str) -> None:
+    assert (fixture_reports / f"{table}.tex").read_text() == (GOLDEN / f"{table}.tex").read_text()
+
+
+def test_split_wise_highlights_and_seed_aggregation(fixture_reports: Path) -> None:
+    tex = (fixture_reports / "split_wise.tex").read_text()
+    # Bezier is best on every split (43.4 + 0.2 from the seed mean), Fusion second; ± std over 2 seeds.
+    assert "\\textbf{43.6 $\\pm$ 0.3}" in tex and "\\underline{42.7 $\\pm$ 0.3}" in tex
+    assert "\\toprule" in tex and "\\midrule" in tex and "\\bottomrule" in tex
+    csv = pd.read_csv(fixture_reports / "split_wise.csv")
+    assert set(csv["n"]) == {2} and len(csv) == 15
+    md = (fixture_reports / "split_wise.md").read_text()
+    assert "**43.6 ± 0.3**" in md and "<u>42.7 ± 0.3</u>" in md
+    assert (fixture_reports / "split_wise.png").stat().st_size > 5000
+
+
+def test_quoted_rows_are_marked_and_never_ranked(fixture_reports: Path) -> None:
+    tex = (fixture_reports / "metric_modes.tex").read_text()
+    assert "TopoNet\\textsuperscript{\\dag}" in tex
+    md = (fixture_reports / "metric_modes.md").read_text()
+    assert "TopoNet †" in md and "quoted from the paper" in md
+
+
+@pytest.mark.skipif(shutil.which("pdflatex") is None, reason="pdflatex not installed (Debian: texlive-latex-base "
+                    "texlive-latex-recommended); the LaTeX is still checked against the golden files")
+def test_generated_tex_compiles_with_pdflatex(fixture_reports: Path, tmp_path: Path) -> None:
+    for table in ("split_wise", "metric_modes"):
+        doc = tmp_path / f"{table}_doc.tex"
+        doc.write_text(
+            "\\documentclass{article}\n\\usepackage{booktabs}\n\\begin{document}\n"
+            f"\\input{{{fixture_reports / table}.tex}}\n\\end{{document}}\n"
+        )
+        proc = subprocess.run(
+            ["pdflatex", "-interaction=nonstopmode", "-halt-on-error", doc.name],
+            cwd=tmp_path, capture_output=True, text=True, timeout=120,
+        )
+        assert proc.returncode == 0, proc.stdout[-3000:]
+        assert (tmp_path / f"{table}_doc.pdf").stat().st_size > 1000
+
+
+def test_missing_cells_fail_unless_partial(toy_runs: Path, tmp_path: Path, capsys) -> None:
+    cells = sweep_cells("split_wise")
+    _write_fixture([c for c in cells if c.cfg.split.name != "farB"])
+    out = tmp_path / "reports"
+    with pytest.raises(MissingCellsError, match=r"(?s)1 of 5 cells have no record.*split=farB  missing"):
+        report.build_table("split_wise", [], out, allow_partial=False)
+    assert report.main(["sweeps=split_wise", "--out", str(out)]) == 1
+    assert "split=farB" in capsys.readouterr().err
+    report.build_table("split_wise", [], out, allow_partial=True)
+    md = (out / "split_wise.md").read_text()
+    assert "| Bezier | **43.4** | **27.8** | **22.2** | -- | **27.8** |" in md
