@@ -30,8 +30,12 @@ GROUND_RES_M = 0.3
 
 
 def _write_feather(df: pd.DataFrame, path: Path) -> None:
+    """Uncompressed Feather V2 with pandas metadata; text columns as ``string`` (not pandas 3's ``large_string``)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    feather.write_feather(pa.Table.from_pandas(df, preserve_index=False), str(path), compression="uncompressed")
+    table = pa.Table.from_pandas(df, preserve_index=False)
+    fields = [pa.field(f.name, pa.string()) if pa.types.is_large_string(f.type) else f for f in table.schema]
+    table = table.cast(pa.schema(fields, metadata=table.schema.metadata))
+    feather.write_feather(table, str(path), compression="uncompressed")
 
 
 def write_poses(log_dir: Path, timestamps_ns: np.ndarray, rotations: np.ndarray, translations: np.ndarray) -> None:

@@ -35,7 +35,7 @@ class LidarConfig:
     """Spinning multi-beam LiDAR (one unit, mounted like AV2's ``up_lidar``)."""
 
     beams: int = 32
-    azimuth_steps: int = 600
+    azimuth_steps: int = 540
     max_range_m: float = 200.0
     min_elevation_deg: float = -25.0
     max_elevation_deg: float = 15.0

@@ -17,15 +17,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-RING_CAMERAS = (
-    "ring_front_center",
-    "ring_front_left",
-    "ring_front_right",
-    "ring_rear_left",
-    "ring_rear_right",
-    "ring_side_left",
-    "ring_side_right",
-)
+from ..av2 import RING_CAMERAS
+
+#: Row order of the real calibration files (alphabetical).
+CAMERA_ORDER = tuple(sorted(RING_CAMERAS))
 LIDAR_NAME = "up_lidar"
 EGO_HEIGHT_M = 0.33
 
@@ -83,7 +78,7 @@ def camera_rotation(yaw_deg: float, pitch_deg: float, roll_deg: float = 0.0) -> 
 def make_rig(scale: float, rng: np.random.Generator) -> list[Camera]:
     """The seven ring cameras at ``scale`` x AV2 resolution, with this log's small calibration offsets."""
     cams = []
-    for name in RING_CAMERAS:
+    for name in CAMERA_ORDER:
         yaw, pitch, x, y, z, portrait = _RIG[name]
         dyaw, dpitch, droll = rng.normal(0.0, 0.25, size=3)
         R = camera_rotation(yaw + dyaw, pitch + dpitch, droll)
