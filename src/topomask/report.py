@@ -21,7 +21,7 @@ from topomask.harness.jobs import JobState
 from topomask.harness.render import bar_chart, to_csv, to_latex, to_markdown
 from topomask.harness.status import cell_status
 from topomask.harness.sweeps import Cell, sweep_cells, sweep_file, varying_overrides
-from topomask.harness.tables import MissingCellsError, TableSpec, aggregate, collect, pivot
+from topomask.harness.tables import MissingCellsError, TableSpec, aggregate, collect, expected_values, pivot
 from topomask.harness.validate import ConfigError, group_options
 from topomask.io import write_bytes_atomic
 
@@ -59,7 +59,7 @@ def build_table(name: str, overrides: list[str], out_dir: Path, allow_partial: b
     if tidy.empty:
         raise MissingCellsError(f"table {name}: no records at all for its {len(cells)} cells")
     agg = aggregate(spec, tidy)
-    mean, std = pivot(spec, agg)
+    mean, std = pivot(spec, agg, expected_values(spec, cells))
     stem = out_dir / spec.name
     paths = {
         "csv": write_bytes_atomic(stem.with_suffix(".csv"), to_csv(agg).encode()),

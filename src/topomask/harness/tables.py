@@ -154,20 +154,46 @@ def _ordered(spec: TableSpec, field_name: str, present: Sequence[Any]) -> list[A
     return order + [v for v in dict.fromkeys(present) if v not in order]
 
 
-def pivot(spec: TableSpec, agg: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """(mean, std) tables: rows and columns in ``spec.order``, raw values (not labels)."""
+def expected_values(spec: TableSpec, cells: Sequence[Cell]) -> dict[str, list[Any]]:
+    """Values each cell field takes over all cells (with or without a record), in cell order."""
+    values: dict[str, list[Any]] = {}
+    for cell in cells:
+        for name, value in cell_fields(spec, cell).items():
+            values.setdefault(name, [])
+            if value not in values[name]:
+                values[name].append(value)
+    return values
+
+
+def pivot(
+    spec: TableSpec, agg: pd.DataFrame, expected: Mapping[str, Sequence[Any]] | None = None
+) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """(mean, std) tables: rows and columns in ``spec.order``, raw values (not labels).
+
+    ``expected`` (from :func:`expected_values`) keeps rows / columns of cells without a record,
+    shown as missing, instead of dropping them.
+    """
+    expected = expected or {}
+
+    def present(name: str) -> list[Any]:
+        return list(dict.fromkeys([*expected.get(name, []), *agg[name]]))
+
     tables = []
     for stat in ("mean", "std"):
         table = agg.pivot_table(index=list(spec.rows), columns=list(spec.columns), values=stat, aggfunc="first",
                                 dropna=False, sort=False)
-        row_order = pd.MultiIndex.from_product([_ordered(spec, f, agg[f]) for f in spec.rows], names=spec.rows)
-        col_order = pd.MultiIndex.from_product([_ordered(spec, f, agg[f]) for f in spec.columns], names=spec.columns)
+        row_order = pd.MultiIndex.from_product([_ordered(spec, f, present(f)) for f in spec.rows], names=spec.rows)
+        col_order = pd.MultiIndex.from_product(
+            [_ordered(spec, f, present(f)) for f in spec.columns], names=spec.columns
+        )
         table = table.reindex(index=row_order if len(spec.rows) > 1 else row_order.get_level_values(0),
                               columns=col_order if len(spec.columns) > 1 else col_order.get_level_values(0))
         tables.append(table)
     mean, std = tables
-    present = set(agg.groupby(list(spec.rows), sort=False).size().index)
-    rows = [i for i in mean.index if i in present]
+    kept = set(agg.groupby(list(spec.rows), sort=False).size().index)
+    if all(f in expected for f in spec.rows):
+        kept |= set(row_order if len(spec.rows) > 1 else row_order.get_level_values(0))
+    rows = [i for i in mean.index if i in kept]
     joined_order = spec.order.get("/".join(spec.rows))
     if joined_order and len(spec.rows) > 1:
         position = {key: n for n, key in enumerate(joined_order)}
