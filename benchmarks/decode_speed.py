@@ -12,24 +12,33 @@ default settings (multi-point proposals, P4+arc, tau 0.95) by
 and the p50 latency of each is printed with the speed-up. Then the p50 time of ``build_targets`` for a
 frame with 50 lanes. Run::
 
-    .venv/bin/python benchmarks/decode_speed.py [--repeats 50]
+    .venv/bin/python benchmarks/decode_speed.py [--repeats 50] [--update-doc]
+
+``--update-doc`` also writes the printed lines into ``docs/mask-representation.md`` (between the
+``<!-- speed:start -->`` / ``<!-- speed:end -->`` markers, atomically).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import platform
+import re
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 import torch
 
+from topomask.io import write_bytes_atomic
 from topomask.raster import BevGrid, DecodeOptions, QuadDirection, build_targets, decode_masks
 from topomask.raster.decode_reference import decode_masks_reference
 from topomask.raster.polyline import resample_arc
 
 N_QUERIES = 200
 N_DETECTED = 40
+DOC = Path(__file__).resolve().parents[1] / "docs" / "mask-representation.md"
 
 
 def random_lanes(rng: np.random.Generator, n: int) -> list[np.ndarray]:
@@ -87,6 +96,7 @@ def p50_ms(fn: Callable[[], object], repeats: int) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--repeats", type=int, default=50)
+    parser.add_argument("--update-doc", action="store_true", help=f"write the results into {DOC.name}")
     parser.add_argument("--torch-threads", type=int, default=1,
                         help="torch intra-op threads (1: on a shared 2-core machine more threads only contend)")
     args = parser.parse_args()
@@ -104,16 +114,24 @@ def main() -> None:
     batched_torch = p50_ms(lambda: decode_masks(*tensors, grid), max(args.repeats // 5, 3))
     reference = p50_ms(lambda: decode_masks_reference(prob, labels, offsets, heights, grid, options),
                        max(args.repeats // 5, 3))
-    print(f"frame: {N_QUERIES} queries, {int(valid.sum())} decoded, grid {grid.height} x {grid.width}, "
-          f"default options ({options.proposal}, {options.variant}, tau {options.tau})")
-    print(f"per-query reference (paper-style numpy) p50: {reference:8.3f} ms")
-    print(f"batched numba decoder             p50: {batched:8.3f} ms   ({reference / batched:.1f}x faster)")
-    print(f"batched torch decoder (CPU, {args.torch_threads} thr) p50: {batched_torch:8.3f} ms   "
-          f"({reference / batched_torch:.1f}x faster)")
-
     lanes = random_lanes(np.random.default_rng(1), 50)
     targets = p50_ms(lambda: build_targets(lanes, grid), args.repeats)
-    print(f"build_targets, 50 lanes           p50: {targets:8.3f} ms")
+    lines = [
+        f"frame: {N_QUERIES} queries, {int(valid.sum())} decoded, grid {grid.height} x {grid.width}, default options "
+        f"({options.proposal}, {options.variant}, tau {options.tau}); {platform.processor() or platform.machine()}, "
+        f"torch threads {args.torch_threads}, {args.repeats} repeats, load average {os.getloadavg()[0]:.1f} on "
+        f"{os.cpu_count()} cores",
+        f"per-query reference (paper-style numpy)  p50 {reference:8.3f} ms",
+        f"batched numba decoder (numpy input)      p50 {batched:8.3f} ms  ({reference / batched:.1f}x the reference)",
+        f"batched torch decoder (CPU tensors)      p50 {batched_torch:8.3f} ms  ({reference / batched_torch:.1f}x)",
+        f"build_targets, 50 lanes                  p50 {targets:8.3f} ms",
+    ]
+    print("\n".join(lines))
+    if args.update_doc:
+        block = "```\n" + "\n".join(lines) + "\n```\n"
+        text = re.sub(r"(<!-- speed:start -->\n).*?(<!-- speed:end -->)", lambda m: m.group(1) + block + m.group(2),
+                      DOC.read_text(), flags=re.S)
+        write_bytes_atomic(DOC, text.encode())
 
 
 if __name__ == "__main__":

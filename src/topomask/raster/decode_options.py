@@ -38,6 +38,8 @@ VARIANTS: dict[str, tuple[int, bool]] = {
     "p4+arc": (4, True),
 }
 """Variant name -> (polynomial degree of the 2D path fit, 0 for no fit; arc-length resampling)."""
+VARIANT_NAMES = ("none", "P2", "P3", "arc", "P3+arc", "P4+arc")
+"""The variants as the paper's post-processing table writes them (any case, ``_`` for ``+``, is accepted)."""
 
 PROPOSALS = ("multi", "single", "none")
 FIT_AXES = ("label", "principal")

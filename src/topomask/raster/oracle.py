@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -154,3 +155,38 @@ def oracle_table(gt: Mapping[Any, Mapping[str, Any]], grid: BevGrid, options: De
                      "chamfer_max_cm": 100.0 * float(np.max(chamfers)),
                      "DET_l": float(metrics["DET_l"]), "DET_l_ch": float(metrics["DET_l_ch"])})
     return rows
+
+
+def real_av2_gt(data_root: str | Path, frames_per_log: int = 4,
+                half_range: str = "r50") -> dict[tuple[str, str, str], dict[str, Any]]:
+    """OpenLane-V2 GT frames (11 points a line) built by ``topomask.gt`` from the real AV2 logs under ``data_root``.
+
+    ``frames_per_log`` pose timestamps evenly spread over each log are annotated; the frame's
+    ``lane_divider`` list is kept too. Raises ``ImportError`` if ``topomask.gt`` is not installed.
+    """
+    from topomask.av2 import find_logs, read_map, read_poses
+    from topomask.gt.annotate import EVAL_POINT_INTERVAL, LogAnnotator
+    from topomask.gt.formats import subsample_lines
+    from topomask.gt.ranges import get_range
+
+    out: dict[tuple[str, str, str], dict[str, Any]] = {}
+    for log in find_logs(Path(data_root)):
+        poses = read_poses(log)
+        annotator = LogAnnotator(read_map(log), get_range(half_range))
+        picks = np.linspace(0, len(poses.timestamps_ns) - 1, frames_per_log).astype(int)
+        for ts in poses.timestamps_ns[np.unique(picks)]:
+            frame = {"annotation": annotator.annotate(poses.at(int(ts)))}
+            out[("av2", log.name, str(int(ts)))] = subsample_lines(frame, EVAL_POINT_INTERVAL)
+    return out
+
+
+def dividers_as_lanes(gt: Mapping[Any, Mapping[str, Any]]) -> dict[Any, dict[str, Any]]:
+    """The same frames with their ``lane_divider`` lines as the evaluated lines (no topology)."""
+    out = {}
+    for token, frame in gt.items():
+        lines = frame["annotation"].get("lane_divider", [])
+        n = len(lines)
+        out[token] = {"annotation": {
+            "lane_centerline": [{**line, "id": i} for i, line in enumerate(lines)], "traffic_element": [],
+            "topology_lclc": np.zeros((n, n), dtype=np.int8), "topology_lcte": np.zeros((n, 0), dtype=np.int8)}}
+    return out
