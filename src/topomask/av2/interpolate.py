@@ -51,7 +51,8 @@ def interp_arc(t: int, points: np.ndarray) -> np.ndarray:
     cum = polyline_lengths(pts)
     targets = np.linspace(0.0, cum[-1], t)
     seg = np.clip(np.searchsorted(cum, targets, side="right") - 1, 0, len(pts) - 2)
-    frac = (targets - cum[seg]) / (cum[seg + 1] - cum[seg])
+    step = cum[seg + 1] - cum[seg]
+    frac = np.divide(targets - cum[seg], step, out=np.zeros_like(targets), where=step > 0)
     out = pts[seg] + (pts[seg + 1] - pts[seg]) * frac[:, None]
     out[0], out[-1] = pts[0], pts[-1]
     return out

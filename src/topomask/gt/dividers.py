@@ -18,8 +18,9 @@ Our rule, computed once per log:
    (>= 2.5 m) apart, and a double line is stored as one boundary. 0.5 m separates the two cases
    with a wide margin and is larger than the 0.25 m sampling error of the kept set.
 3. Pieces whose end points meet (closer than ``JOIN_TOLERANCE_M`` = 1 m, which bridges the up to
-   ``DEDUP_THRESHOLD_M`` trimmed off where a kept divider continues; one-to-one, in either orientation)
-   are merged into one line, keeping the direction of the first piece.
+   ``DEDUP_THRESHOLD_M`` trimmed off where a kept divider continues; one-to-one, in either orientation,
+   and turning by less than ``JOIN_MAX_TURN_DEG`` at the joint) are merged into one line, keeping the
+   direction of the first piece.
 
 Per frame the merged lines are transformed to the ego frame and clipped like centerlines.
 """
@@ -39,6 +40,8 @@ SAMPLE_STEP_M = 0.25
 DEDUP_THRESHOLD_M = 0.5
 MIN_DIVIDER_LENGTH_M = 1.0
 JOIN_TOLERANCE_M = 1.0
+JOIN_MAX_TURN_DEG = 30.0
+"""Two pieces only join if the line turns by less than this at the joint (no U-turns between parallel lines)."""
 
 
 @dataclass
@@ -114,6 +117,22 @@ def _deduplicate(candidates: list) -> list[DividerLine]:
     return kept
 
 
+def _outward(points: np.ndarray, end: int) -> np.ndarray:
+    """Unit xy direction pointing out of the line at its start (``end=0``) or its end (``end=1``), over ~1 m."""
+    k = min(len(points) - 1, max(1, int(round(1.0 / SAMPLE_STEP_M))))
+    tip, inner = (points[0], points[k]) if end == 0 else (points[-1], points[-1 - k])
+    d = (tip - inner)[:2]
+    return d / max(np.linalg.norm(d), 1e-12)
+
+
+def _smooth_joint(a: np.ndarray, a_end: int, b: np.ndarray, b_end: int) -> bool:
+    """Joining end ``a_end`` of line a to end ``b_end`` of line b turns by less than ``JOIN_MAX_TURN_DEG``.
+
+    Continuing through the joint, a's outward direction must match the reverse of b's outward direction.
+    """
+    return float(np.dot(_outward(a, a_end), -_outward(b, b_end))) > np.cos(np.radians(JOIN_MAX_TURN_DEG))
+
+
 def _merge(lines: list[DividerLine]) -> list[DividerLine]:
     """Join pieces end to end where exactly two end points meet."""
     if not lines:
@@ -122,7 +141,7 @@ def _merge(lines: list[DividerLine]) -> list[DividerLine]:
     tree = cKDTree(ends)
     partner = {}
     for a, b in sorted(tree.query_pairs(JOIN_TOLERANCE_M)):
-        if a // 2 == b // 2:
+        if a // 2 == b // 2 or not _smooth_joint(lines[a // 2].points, a % 2, lines[b // 2].points, b % 2):
             continue
         partner.setdefault(a, []).append(b)
         partner.setdefault(b, []).append(a)
