@@ -47,6 +47,7 @@ class Lane:
     paint_right: bool = False
     dash_phase_m: float = 0.0  # arc length already travelled along the street (keeps dashes continuous)
     lane_type: str = "VEHICLE"
+    connector: bool = False  # joins two streets (junction movement, or a plain bend)
 
 
 @dataclass
@@ -299,11 +300,27 @@ def build_city_map(
         areas[area_ids()] = _lift(np.concatenate([right_edge, left_edge[::-1]]), terrain)
         curbs += [right_edge, left_edge]
 
+    def connect(src: int, dst: int, h0: np.ndarray, h1: np.ndarray, bend: bool) -> None:
+        """Add the junction (or bend) lane from the end of ``src`` to the start of ``dst``."""
+        cid = lane_ids()
+        s_lane, d_lane = lanes[src], lanes[dst]
+        left = _connector(s_lane.left[-1, :2], d_lane.left[0, :2], h0, h1, terrain)
+        right = _connector(s_lane.right[-1, :2], d_lane.right[0, :2], h0, h1, terrain)
+        lanes[cid] = Lane(
+            cid, left, right,
+            s_lane.left_mark if bend else "NONE", s_lane.right_mark if bend else "NONE", not bend,
+            successors=[dst], predecessors=[src],
+            paint_left=s_lane.paint_left and bend, paint_right=s_lane.paint_right and bend, connector=True,
+        )
+        s_lane.successors.append(cid)
+        d_lane.predecessors.append(cid)
+
     junctions = []
     for node in range(len(net.nodes)):
         node_ends = ends[node]
         if degree[node] >= 3:
             junctions.append(net.nodes[node])
+        fed: dict[int, tuple[int, np.ndarray]] = {}  # departure lane -> (a feeding lane, its heading)
         for e_in in node_ends:
             movement: list[tuple[int, int, np.ndarray]] = []
             kinds: dict[str, dict] = {}
@@ -326,21 +343,16 @@ def build_city_map(
                     src = e_in["pocket"] if e_in["pocket"] is not None else e_in["in"][-1]
                     movement.append((src, e_out["out"][-1], h1))
             movement += _fill_unserved(e_in, kinds, {m[0] for m in movement})
-            h0 = e_in["heading_in"]
             for src, dst, h1 in movement:
-                    cid = lane_ids()
-                    s_lane, d_lane = lanes[src], lanes[dst]
-                    left = _connector(s_lane.left[-1, :2], d_lane.left[0, :2], h0, h1, terrain)
-                    right = _connector(s_lane.right[-1, :2], d_lane.right[0, :2], h0, h1, terrain)
-                    bend = degree[node] == 2
-                    lanes[cid] = Lane(
-                        cid, left, right,
-                        s_lane.left_mark if bend else "NONE", s_lane.right_mark if bend else "NONE", not bend,
-                        successors=[dst], predecessors=[src],
-                        paint_left=s_lane.paint_left and bend, paint_right=s_lane.paint_right and bend,
-                    )
-                    s_lane.successors.append(cid)
-                    d_lane.predecessors.append(cid)
+                fed.setdefault(dst, (src, e_in["heading_in"]))
+                connect(src, dst, e_in["heading_in"], h1, degree[node] == 2)
+        for e_out in node_ends:  # departure lanes no movement reached: split off the neighbouring feed
+            out = e_out["out"]
+            served = [j for j, lid in enumerate(out) if lid in fed]
+            for j, lid in enumerate(out):
+                if lid not in fed and served:
+                    src, h0 = fed[out[min(served, key=lambda x: abs(x - j))]]
+                    connect(src, lid, h0, e_out["heading_out"], degree[node] == 2)
         if degree[node] >= 3:
             for e in node_ends:
                 _approach_paint(e, style, terrain, rng, crossings, cross_ids, stop_lines)

@@ -111,18 +111,19 @@ def plan_logs(cfg: WorldConfig, city: City) -> list[LogPlan]:
     return plans
 
 
-_CITIES: dict[int, City] = {}
+_CITIES: dict[tuple[str, int], City] = {}
 _CFG: WorldConfig | None = None
 
 
 def _city(cfg: WorldConfig, index: int) -> City:
     """City ``index`` (built once per process); other cities drop their textures to bound memory."""
-    if index not in _CITIES:
-        _CITIES[index] = build_city(cfg, index)
+    key = (config_hash(cfg), index)
+    if key not in _CITIES:
+        _CITIES[key] = build_city(cfg, index)
     for other, c in _CITIES.items():
-        if other != index:
+        if other != key:
             c._texture = None
-    return _CITIES[index]
+    return _CITIES[key]
 
 
 def _init_worker(cfg: WorldConfig) -> None:
