@@ -91,13 +91,19 @@ def _fit_surface(xn: np.ndarray, yn: np.ndarray, z: np.ndarray, deg: int) -> np.
     n = z.shape[0]
     for p in range(n):
         f[0] = 1.0
+        px = py = 1.0
         for i in range(1, HEIGHT_SURFACE_DEGREE + 1):
-            f[i] = xn[p] ** i if i <= deg else 0.0
-            f[HEIGHT_SURFACE_DEGREE + i] = yn[p] ** i if i <= deg else 0.0
+            px *= xn[p]
+            py *= yn[p]
+            f[i] = px if i <= deg else 0.0
+            f[HEIGHT_SURFACE_DEGREE + i] = py if i <= deg else 0.0
         for a in range(nf):
             rhs[a] += f[a] * z[p]
-            for b in range(nf):
+            for b in range(a, nf):
                 g[a, b] += f[a] * f[b]
+    for a in range(nf):
+        for b in range(a):
+            g[a, b] = g[b, a]
     for a in range(1, nf):
         g[a, a] += RIDGE * n
         if g[a, a] == 0.0:
@@ -230,10 +236,18 @@ def _decode_kernel(prob, labels, selected, offsets, heights, use_offsets, use_he
         line_sum[:n_line_dim] = 0.0
         k_pts = 0
         for i in range(height):
+            row = prob[q, i]
+            in_range = True
+            hit = False
             for j in range(width):
-                p = prob[q, i, j]
-                if not (p >= 0.0 and p <= 1.0):
-                    return out, valid, q, ERR_PROB
+                in_range &= (row[j] >= 0.0) & (row[j] <= 1.0)
+                hit |= row[j] >= tau
+            if not in_range:
+                return out, valid, q, ERR_PROB
+            if not hit:
+                continue
+            for j in range(width):
+                p = row[j]
                 if p >= tau:
                     if along_x:
                         line_cnt[i] += 1
