@@ -5,6 +5,7 @@ source: av2
 root: ???              # folder of AV2 log folders (each with map/, city_SE3_egovehicle.feather, ...)
 cache_dir: ${paths.cache_dir}
 representation: centerline
+image_preprocess: paper         # topomask.model.bev.IMAGE_PREPROCESS key: tiny (synthetic 1/16-AV2 images) | paper
 zones: null            # Near-split zone file (Lilja et al. style), required for split=near on real logs
 batch_size: 8
 num_workers: 8

@@ -7,6 +7,7 @@ world_seed: 0
 root: null             # null = ${paths.cache_dir}/synth (keyed by the world's config hash)
 cache_dir: ${paths.cache_dir}
 representation: centerline   # centerline | lane_divider (supplementary comparison)
+image_preprocess: tiny          # topomask.model.bev.IMAGE_PREPROCESS key: tiny (synthetic 1/16-AV2 images) | paper
 batch_size: 2
 num_workers: 0
 pin_memory: false

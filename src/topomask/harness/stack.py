@@ -1,0 +1,194 @@
+"""topomask's own stack behind the harness's pipeline interface (``topomask.harness.pipeline``).
+
+* prepare / ground truth: the synthetic world (``topomask.synth``, cached by its config hash) or a
+  folder of AV2 logs, turned into OpenLane-V2 collections for ``range`` and ``split`` by
+  ``topomask.gt.build_dataset`` (resumable, cached under ``<cache>/gt/<source key>/<range>``), or
+  an OpenLane-V2 release's collected pickles (``data=openlane_v2``).
+* datamodule / module: ``topomask.lit`` (OpenLaneV2DataModule, ``factory.module_from_config``) with
+  the BEV encoder instantiated from ``cfg.bev`` (its ``_target_`` form).
+* decode: per frame, the mask path of ``topomask.raster.decode_with_options`` (τ, proposals,
+  post-processing, offsets / heights on or off), the Bezier path (denormalised control points
+  sampled at N points) or their fusion (``topomask.raster.fuse``), as an OpenLane-V2 submission.
+* evaluate: ``topomask.metrics.evaluate``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from hydra.utils import instantiate
+from omegaconf import DictConfig, OmegaConf
+
+from topomask.harness.hashing import digest
+
+NO_OBJECT = 4
+
+
+# ------------------------------------------------------------------ data
+
+
+@cache
+def _dataset_cached(key: str, spec_json: str) -> dict[str, Any]:
+    import json
+
+    from topomask.gt import build_dataset
+
+    spec = json.loads(spec_json)
+    logs = spec["logs"]
+    if spec["source"] == "synth":
+        from topomask.synth import config_hash, generate_world, make_config
+
+        world_cfg = make_config(spec["preset"], seed=spec["world_seed"])
+        root = Path(spec["root"]) if spec["root"] else Path(spec["cache_dir"]) / "synth" / config_hash(world_cfg)
+        logs = str(generate_world(world_cfg, out=root, progress=True))
+    out = Path(spec["cache_dir"]) / "gt" / digest({"logs": logs, "zones": spec.get("zones")}) / spec["range"]
+    result = build_dataset(logs, out, range_name=spec["range"], split=spec["split"], zones=spec.get("zones"),
+                           split_json=spec.get("release_file"), workers=1, progress=True)
+    if "val" not in result.collections or "train" not in result.collections:
+        raise ValueError(f"{out}: split {spec['split']} has no {'val' if 'train' in result.collections else 'train'} "
+                         f"frames (log counts {result.split.counts()})")
+    overlap = result.split.overlap
+    return {
+        "train": str(result.collections["train"]),
+        "val": str(result.collections["val"]),
+        "data_root": str(Path(logs).resolve()),
+        "stats": {
+            "overlap_5m": overlap.get("val"),
+            "n_val": overlap.get("val_keyframes"),
+            "n_train_logs": result.split.counts()["train"],
+            "n_val_logs": result.split.counts()["val"],
+        },
+    }
+
+
+def dataset(cfg: DictConfig) -> dict[str, Any]:
+    """Build or reuse the OpenLane-V2 collections of ``cfg``: train / val pickle paths, data root, stats."""
+    import json
+
+    data = cfg.data
+    if data.source == "openlane_v2":
+        root = Path(data.root)
+        paths = {part: root / f"data_dict_subset_A_{part}.pkl" for part in ("train", "val")}
+        for part, path in paths.items():
+            if not path.is_file():
+                raise FileNotFoundError(f"data.root={root}: missing the {part} collection {path.name}")
+        return {"train": str(paths["train"]), "val": str(paths["val"]), "data_root": str(root), "stats": {}}
+    spec = {
+        "source": data.source, "logs": data.get("root") if data.source == "av2" else None,
+        "preset": data.get("preset"), "world_seed": data.get("world_seed"), "root": data.get("root"),
+        "cache_dir": data.cache_dir, "range": cfg.range.name, "split": cfg.split.name,
+        "zones": data.get("zones"), "release_file": cfg.split.get("release_file"),
+    }
+    spec_json = json.dumps(spec, sort_keys=True)
+    return _dataset_cached(digest(spec), spec_json)
+
+
+def prepare(cfg: DictConfig) -> dict[str, Any]:
+    """Build / reuse the data; the split statistics (overlap of val with train within 5 m, counts)."""
+    built = dataset(cfg)
+    stats = dict(built["stats"])
+    from topomask.gt import read_collection
+
+    stats["n_train"] = len(read_collection(built["train"]))
+    stats["n_val"] = len(read_collection(built["val"]))
+    return stats
+
+
+def ground_truth(cfg: DictConfig) -> dict[Any, Any]:
+    """The val collection (OpenLane-V2 GT dict) of ``cfg``, with lane dividers as the lane key if asked."""
+    from topomask.gt import read_collection
+
+    gt = read_collection(dataset(cfg)["val"])
+    if cfg.data.representation == "lane_divider":
+        for frame in gt.values():
+            frame["annotation"]["lane_centerline"] = frame["annotation"].get("lane_divider", [])
+            lanes = len(frame["annotation"]["lane_centerline"])
+            frame["annotation"]["topology_lclc"] = np.zeros((lanes, lanes), dtype=np.int8)
+    return gt
+
+
+# ------------------------------------------------------------------ model
+
+
+def bev_grid(cfg: DictConfig) -> Any:
+    return instantiate(cfg.bev.grid)
+
+
+def datamodule(cfg: DictConfig) -> Any:
+    from topomask.lit.datamodule import OpenLaneV2DataModule
+    from topomask.model.bev import IMAGE_PREPROCESS
+
+    built = dataset(cfg)
+    return OpenLaneV2DataModule(
+        built["train"], built["val"], built["data_root"], bev_grid(cfg), IMAGE_PREPROCESS[cfg.data.image_preprocess],
+        cameras=list(cfg.sensor.cameras), use_lidar=bool(cfg.sensor.use_lidar),
+        representation=cfg.data.representation, batch_size=int(cfg.data.batch_size),
+        num_workers=int(cfg.data.num_workers), pin_memory=bool(cfg.data.pin_memory), seed=int(cfg.seed),
+    )
+
+
+def module(cfg: DictConfig) -> Any:
+    from topomask.lit.factory import module_from_config
+
+    encoder = instantiate(cfg.bev)
+    return module_from_config(OmegaConf.to_container(cfg, resolve=True), bev_encoder=encoder)
+
+
+# ------------------------------------------------------------------ decode / evaluate
+
+
+def _frame_paths(raw: Mapping[str, Any], output_type: str, decode: Mapping[str, Any], grid: Any) -> tuple:
+    """(points (Q, N, 3) ego metres, valid (Q,)) of one frame for one output type."""
+    from topomask.raster import DecodeOptions, bezier_sample, decode_with_options, denormalize_bezier, fuse
+
+    n = int(decode["num_points"])
+    labels = np.asarray(raw["labels"]).astype(np.int64)
+    bezier = None
+    if output_type in ("bezier", "fusion"):
+        if "beziers" not in raw:
+            raise ValueError(f"output_type={output_type} needs the Bezier head's outputs; the run has none")
+        ctrl = denormalize_bezier(np.asarray(raw["beziers"], dtype=np.float64), grid)
+        bezier = bezier_sample(ctrl, n).astype(np.float32)
+        if output_type == "bezier":
+            return bezier, labels != NO_OBJECT
+    options = DecodeOptions(variant=decode["postprocess"], tau=float(decode["tau"]), proposal=decode["proposals"],
+                            n_points=n)
+    offsets = np.asarray(raw["offsets"], dtype=np.float32) if decode["use_offset"] and "offsets" in raw else None
+    heights = np.asarray(raw["heights"], dtype=np.float32) if decode["use_height"] and "heights" in raw else None
+    masks = np.asarray(raw["masks"], dtype=np.float32)
+    points, valid = decode_with_options(masks, labels, offsets, heights, grid, options)
+    if output_type == "mask":
+        return points, valid
+    assert bezier is not None
+    return fuse(points, bezier, valid), labels != NO_OBJECT
+
+
+def decode(raw: Mapping[Any, Mapping[str, Any]], output_type: str, decode: Mapping[str, Any], cfg: DictConfig) -> dict:
+    """OpenLane-V2 submission ``results`` of every frame for one output type.
+
+    A query is submitted when its class is a direction (not no-object) and its path is valid, with
+    its class confidence; ``topology_lclc`` is the topology head's successor probabilities among
+    the submitted queries.
+    """
+    grid = bev_grid(cfg)
+    results = {}
+    for key, frame in raw.items():
+        points, valid = _frame_paths(frame, output_type, decode, grid)
+        keep = np.flatnonzero(np.asarray(valid))
+        scores = np.asarray(frame["scores"], dtype=np.float64)
+        topology = np.asarray(frame["topology"], dtype=np.float64)[np.ix_(keep, keep)]
+        lanes = [{"id": int(i), "points": np.asarray(points[q], dtype=np.float32), "confidence": float(scores[q])}
+                 for i, q in enumerate(keep)]
+        results[key] = {"predictions": {"lane_centerline": lanes, "traffic_element": [],
+                                        "topology_lclc": topology, "topology_lcte": np.zeros((len(keep), 0))}}
+    return {"method": "topomask", "results": results}
+
+
+def evaluate(gt: Any, pred: Any, topology: str) -> dict[str, Any]:
+    from topomask.metrics import evaluate as evaluate_metrics
+
+    return evaluate_metrics(gt, pred, topology=topology)
