@@ -1,0 +1,84 @@
+"""Raw network outputs -> OpenLane-V2 submissions, for the three output types of the paper.
+
+* ``mask``: the mask path, decoded by :func:`topomask.raster.decode_with_options` from the mask
+  probabilities, quad-direction labels and (when used) offsets and heights;
+* ``bezier``: the Bezier path, ``N`` points of the denormalised control points
+  (:func:`topomask.raster.bezier_sample`);
+* ``fusion``: the element-wise mean of the two (:func:`topomask.raster.fuse`).
+
+Each query above ``min_score`` becomes one lane with its class confidence; a mask-path query whose
+mask is empty at ``tau`` is dropped (fusion keeps its Bezier path, as ``fuse`` does). The lane-lane
+scores are the topology head's sigmoid probabilities between the kept queries. No traffic elements
+are predicted (TopoMaskV3's centerline branch).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Hashable, Mapping
+from typing import Any
+
+import numpy as np
+
+from topomask.raster import BevGrid, DecodeOptions, bezier_sample, decode_with_options, denormalize_bezier, fuse
+
+OUTPUT_TYPES = ("bezier", "mask", "fusion")
+NO_OBJECT = 4
+
+
+def decode_options(decode: Mapping[str, Any]) -> tuple[DecodeOptions, bool, bool]:
+    """``conf/decode`` keys (``tau, proposals, postprocess, num_points, use_offset, use_height``) ->
+    ``(DecodeOptions, use_offset, use_height)``."""
+    options = DecodeOptions(variant=str(decode.get("postprocess", "p4_arc")), tau=float(decode.get("tau", 0.95)),
+                            proposal=str(decode.get("proposals", "multiple")),
+                            n_points=int(decode.get("num_points", 11)))
+    return options, bool(decode.get("use_offset", True)), bool(decode.get("use_height", True))
+
+
+def frame_predictions(raw: Mapping[str, np.ndarray], grid: BevGrid, output_type: str, options: DecodeOptions,
+                      use_offset: bool = True, use_height: bool = True, min_score: float = 0.0) -> dict[str, Any]:
+    """The ``predictions`` dict of one frame from its raw outputs (:func:`topomask.lit.module.raw_frame_outputs`).
+
+    Raises:
+        ValueError: unknown output type, or a Bezier output type without Bezier outputs.
+    """
+    if output_type not in OUTPUT_TYPES:
+        raise ValueError(f"output type must be one of {OUTPUT_TYPES}, got {output_type!r}")
+    if output_type != "mask" and "beziers" not in raw:
+        raise ValueError(f"output type {output_type!r} needs the Bezier head's outputs (heads.bezier=true)")
+    scores = np.asarray(raw["scores"], dtype=np.float64)
+    keep = scores >= min_score
+    labels = np.where(keep, np.asarray(raw["labels"], dtype=np.int64), NO_OBJECT)
+    if output_type in ("mask", "fusion"):
+        offsets = np.asarray(raw["offsets"], dtype=np.float32) if use_offset and "offsets" in raw else None
+        heights = np.asarray(raw["heights"], dtype=np.float32) if use_height and "heights" in raw else None
+        mask_points, mask_valid = decode_with_options(np.asarray(raw["masks"], dtype=np.float32), labels, offsets,
+                                                      heights, grid, options)
+    if output_type in ("bezier", "fusion"):
+        ctrl = denormalize_bezier(np.asarray(raw["beziers"], dtype=np.float64), grid)
+        bezier_points = np.asarray(bezier_sample(ctrl, options.n_points), dtype=np.float32)
+    if output_type == "mask":
+        points, selected = mask_points, keep & mask_valid
+    elif output_type == "bezier":
+        points, selected = bezier_points, keep
+    else:
+        points, selected = fuse(mask_points, bezier_points, mask_valid), keep
+    index = np.flatnonzero(selected)
+    topology = np.asarray(raw["topology"], dtype=np.float64)[np.ix_(index, index)]
+    return {
+        "lane_centerline": [{"id": int(i), "points": points[i].astype(np.float32), "confidence": float(scores[i])}
+                            for i in index],
+        "traffic_element": [],
+        "topology_lclc": np.clip(topology, 0.0, 1.0),
+        "topology_lcte": np.zeros((len(index), 0), dtype=np.float64),
+    }
+
+
+def submission(raw: Mapping[Hashable, Mapping[str, np.ndarray]], grid: BevGrid, output_type: str,
+               options: DecodeOptions, use_offset: bool = True, use_height: bool = True,
+               min_score: float = 0.0) -> dict[str, Any]:
+    """An OpenLane-V2 submission dict (``{method, e2e, ..., results: {key: {predictions}}}``) for all frames."""
+    results = {key: {"predictions": frame_predictions(frame, grid, output_type, options, use_offset, use_height,
+                                                      min_score)}
+               for key, frame in raw.items()}
+    return {"method": f"TopoMaskV3 ({output_type})", "e2e": True, "authors": [], "affiliation": "",
+            "description": "topomask reference implementation", "results": results}
