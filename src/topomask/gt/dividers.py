@@ -119,7 +119,7 @@ def _deduplicate(candidates: list) -> list[DividerLine]:
 
 def _outward(points: np.ndarray, end: int) -> np.ndarray:
     """Unit xy direction pointing out of the line at its start (``end=0``) or its end (``end=1``), over ~1 m."""
-    k = min(len(points) - 1, max(1, int(round(1.0 / SAMPLE_STEP_M))))
+    k = min(len(points) - 1, max(1, round(1.0 / SAMPLE_STEP_M)))
     tip, inner = (points[0], points[k]) if end == 0 else (points[-1], points[-1 - k])
     d = (tip - inner)[:2]
     return d / max(np.linalg.norm(d), 1e-12)

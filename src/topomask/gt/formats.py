@@ -68,9 +68,10 @@ def frame_to_json(frame: Mapping[str, Any]) -> dict[str, Any]:
     return _jsonable(dict(frame))
 
 
-def _matrix(value: Any, rows: int, dtype: type) -> np.ndarray:
+def _matrix(value: Any, rows: int, cols: int, dtype: type) -> np.ndarray:
+    """A (rows, cols) matrix from nested lists; JSON cannot tell an empty (L, 0) from (0, 0)."""
     arr = np.asarray(value, dtype=dtype)
-    return arr.reshape(rows, -1) if arr.size == 0 else arr
+    return arr.reshape(rows, cols) if arr.size == 0 else arr
 
 
 def frame_from_json(doc: dict[str, Any]) -> dict[str, Any]:
@@ -88,9 +89,9 @@ def frame_from_json(doc: dict[str, Any]) -> dict[str, Any]:
                 item["points"] = np.asarray(item["points"], dtype=np.float32).reshape(-1, 3)
         for item in ann.get("traffic_element", []):
             item["points"] = np.asarray(item["points"], dtype=np.float32)
-        n = len(ann.get("lane_centerline", []))
-        ann["topology_lclc"] = _matrix(ann.get("topology_lclc", []), n, np.int8)
-        ann["topology_lcte"] = _matrix(ann.get("topology_lcte", []), n, np.int8)
+        n, t = len(ann.get("lane_centerline", [])), len(ann.get("traffic_element", []))
+        ann["topology_lclc"] = _matrix(ann.get("topology_lclc", []), n, n, np.int8)
+        ann["topology_lcte"] = _matrix(ann.get("topology_lcte", []), n, t, np.int8)
     return doc
 
 
