@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import io
 import re
+import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -71,6 +72,15 @@ def _count(gt: Mapping[Any, Any]) -> str:
     return f"{len(gt)} frames, {sum(len(f['annotation']['lane_centerline']) for f in gt.values())} lines"
 
 
+def synth_gt(root: Path) -> dict[Any, Any]:
+    """GT frames of a small synthetic world (``topomask.synth`` preset ``tiny``, one log per city) built in ``root``."""
+    from topomask.synth import generate_world, make_config
+
+    cfg = make_config("tiny", seed=0, logs_per_city=1, keyframes_per_log=4, workers=1,
+                      lidar={"beams": 4, "azimuth_steps": 90})
+    return real_av2_gt(generate_world(cfg, out=root, progress=False), frames_per_log=4)
+
+
 def replace_block(text: str, name: str, body: str) -> str:
     """Replace the body between the ``oracle:NAME`` markers (both must exist)."""
     pattern = re.compile(rf"(<!-- oracle:{name}:start -->\n).*?(<!-- oracle:{name}:end -->)", re.S)
@@ -95,6 +105,10 @@ def write_tables(doc: Path = DOC) -> None:
             dividers = dividers_as_lanes(real)
             blocks["real-dividers"] = f"Lane dividers of the same frames ({_count(dividers)}).\n\n" + \
                 proposal_table(dividers, grid)
+    with tempfile.TemporaryDirectory(prefix="raster-oracle-synth-") as tmp:
+        synth = synth_gt(Path(tmp) / "world")
+        blocks["synth-proposals"] = f"Synthetic world frames ({_count(synth)}).\n\n" + proposal_table(synth, grid)
+        blocks["synth-variants"] = variant_table(synth, grid)
     text = doc.read_text()
     for name, body in blocks.items():
         text = replace_block(text, name, body)
