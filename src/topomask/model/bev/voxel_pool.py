@@ -120,17 +120,19 @@ def build_pooling_table(
         grid: the voxel grid.
     """
     points = frustum_points_ego(intrinsics, cam_to_ego, image_hw, feature_hw, depths)  # (N, D, h, w, 3)
-    voxel, valid = ego_to_voxel(points, grid)
-    n, d, h, w = voxel.shape
-    device = voxel.device
-    pixel = torch.arange(n * h * w, device=device).view(n, 1, h, w).expand(n, d, h, w)
-    depth_bin = torch.arange(d, device=device).view(1, d, 1, 1)
-    ranks_bev, ranks_feat, ranks_depth = voxel[valid], pixel[valid], (pixel * d + depth_bin)[valid]
-    order = torch.argsort(ranks_bev, stable=True)
-    ranks_bev, ranks_feat, ranks_depth = ranks_bev[order], ranks_feat[order], ranks_depth[order]
+    # pixel-major sample order (N, h, w, D): sample s = m * D + d, so ranks_depth = s and ranks_feat = s // D
+    voxel, valid = ego_to_voxel(points.permute(0, 2, 3, 1, 4), grid)
+    n, h, w, d = voxel.shape
     n_vox, n_pix = num_voxels(grid), n * h * w
+    ranks_depth = valid.reshape(-1).nonzero().squeeze(1)
+    ranks_bev = voxel.reshape(-1)[ranks_depth].to(torch.int32 if n_vox < 2**31 - 1 else torch.int64)
+    order = torch.argsort(ranks_bev, stable=True)
+    ranks_bev, ranks_depth = ranks_bev[order].long(), ranks_depth[order]
+    ranks_feat = ranks_depth // d
     voxel_ptr = _pointers(ranks_bev, n_vox)
-    feat_order = torch.argsort(ranks_feat, stable=True)
+    # the unsorted samples were ascending in ranks_feat, so the inverse of `order` sorts by ranks_feat
+    feat_order = torch.empty_like(order)
+    feat_order[order] = torch.arange(order.numel(), device=order.device)
     feat_ptr = _pointers(ranks_feat[feat_order], n_pix)
     index_dtype = torch.int32 if max(n_vox, n_pix * d, int(ranks_bev.numel())) < 2**31 - 1 else torch.int64
     return PoolingTable(
