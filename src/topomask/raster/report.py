@@ -102,6 +102,11 @@ def write_tables(doc: Path = DOC) -> None:
         else:
             blocks["real-proposals"] = f"Real AV2 frames ({_count(real)}).\n\n" + proposal_table(real, grid)
             blocks["real-variants"] = variant_table(real, grid)
+            far = real_av2_gt(AV2_DATA, half_range="r100")
+            far_grid = BevGrid.long_range()
+            blocks["real-long-range"] = (f"Real AV2 frames at +-100 m ({_count(far)}) on `BevGrid.long_range()` "
+                                         f"({far_grid.height} x {far_grid.width} at {far_grid.resolution} m).\n\n"
+                                         + proposal_table(far, far_grid))
             dividers = dividers_as_lanes(real)
             blocks["real-dividers"] = f"Lane dividers of the same frames ({_count(dividers)}).\n\n" + \
                 proposal_table(dividers, grid)
