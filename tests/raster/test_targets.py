@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from topomask.raster import BevGrid, QuadDirection, build_targets
 from topomask.raster.bezier import bezier_sample, fit_bezier
 from topomask.raster.direction import quad_direction_labels
-from topomask.raster.normalize import denormalize_bezier, denormalize_height, normalize_height
+from topomask.raster.normalize import denormalize_bezier, denormalize_height, normalize_bezier, normalize_height
 
 SMALL = BevGrid(x_min=-12.0, x_max=12.0, y_min=-10.0, y_max=10.0, resolution=0.5)  # 48 x 40 cells
 
@@ -155,3 +155,27 @@ def test_bad_polylines_are_rejected() -> None:
         build_targets([np.array([[0.0, 0.0, np.nan], [1.0, 0.0, 0.0]])], SMALL)
     with pytest.raises(ValueError, match="polylines must be a list"):
         build_targets(np.zeros((4, 3)), SMALL)
+
+
+def test_polylines_leaving_the_grid() -> None:
+    inside_out = np.array([[0.0, 0.0, 0.0], [30.0, 0.0, 0.0]])  # SMALL covers x in [-12, 12]
+    outside = np.array([[40.0, 0.0, 0.0], [60.0, 5.0, 0.0]])
+    t = build_targets([inside_out, outside], SMALL)
+    assert t.masks[0].any() and t.masks[0][0].any()  # drawn up to the first row
+    np.testing.assert_allclose(t.offsets[0][0, 0, 20], 0.0, atol=1e-6)  # not clamped to the end at x = 30
+    assert not t.masks[1].any() and not t.fg[1].any()
+    assert t.labels.tolist() == [QuadDirection.UP, QuadDirection.UP]
+
+
+def test_normalisations_round_trip_numpy_and_torch() -> None:
+    import torch
+
+    grid = BevGrid.paper()
+    ctrl = np.random.default_rng(3).uniform(-60, 60, (5, 4, 3))
+    np.testing.assert_allclose(denormalize_bezier(normalize_bezier(ctrl, grid), grid), ctrl)
+    np.testing.assert_allclose(normalize_bezier(np.array([50.0, 26.0, 10.0]), grid), [1.0, 1.0, 1.0])
+    tensor = torch.from_numpy(ctrl).float()
+    back = denormalize_bezier(normalize_bezier(tensor, grid), grid)
+    assert isinstance(back, torch.Tensor) and back.dtype == torch.float32
+    np.testing.assert_allclose(back.numpy(), ctrl, atol=1e-4)
+    np.testing.assert_allclose(normalize_height(np.array([-10.0, 0.0, 10.0]), grid), [0.0, 0.5, 1.0])
