@@ -77,7 +77,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--status", action="store_true", help="list each cell as done / running / failed / missing")
     parser.add_argument("--allow-partial", action="store_true", help="render missing cells as '--'")
     parser.add_argument("--out", type=Path, default=Path("reports"), help="output folder (default: ./reports)")
-    args = parser.parse_args(argv)
+    args = parser.parse_intermixed_args(argv)
     tables = [o.split("=", 1)[1] for o in args.overrides if o.startswith("sweeps=")]
     overrides = [o for o in args.overrides if not o.startswith("sweeps=")]
     if args.all:

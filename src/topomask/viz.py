@@ -1,0 +1,79 @@
+"""``python -m topomask.viz``: pictures of a trained run's predictions against the GT.
+
+    python -m topomask.viz runs/train/<hash>                      # frame 0, mask output
+    python -m topomask.viz runs/train/<hash> --frames 0 5 9 --output-type fusion --out docs/figures
+
+For each frame: ``<out>/<hash>_<frame>_<output>_bev.png`` (GT vs predictions in BEV, direction
+arrows, topology edges, height as colour) and ``..._cams.png`` (the same lanes in the seven camera
+images). The predictions are re-decoded from the run's cached raw outputs under the run's decode
+settings (or ``decode.*`` overrides given as ``key=value``), never by re-running the network.
+"""
+
+from __future__ import annotations
+
+import argparse
+import pickle
+import sys
+from pathlib import Path
+
+from omegaconf import OmegaConf
+
+from topomask.harness.figures import draw_bev, draw_cameras
+from topomask.harness.jobs import data_key
+from topomask.harness.pipeline import builder
+from topomask.harness.raw_cache import cache_path
+from topomask.harness.records import read_record
+from topomask.harness.resolvers import register_resolvers
+
+
+def render_run(trained_dir: Path, frames: list[int], output_type: str, out: Path, overrides: list[str]) -> list[Path]:
+    """Draw ``frames`` (indices into the sorted evaluation frames) of the run in ``trained_dir``."""
+    register_resolvers()
+    record = read_record(trained_dir)
+    if record is None:
+        raise FileNotFoundError(f"{trained_dir}: no final_metrics.json (not a finished training run)")
+    cfg = OmegaConf.merge(OmegaConf.create(record.config), OmegaConf.from_dotlist(overrides))
+    raw_file = cache_path(trained_dir, data_key(cfg))
+    if not raw_file.is_file():
+        raise FileNotFoundError(f"{raw_file}: no cached raw outputs; run `python -m topomask.run task=eval` first")
+    with raw_file.open("rb") as fh:
+        raw = pickle.load(fh)
+    gt = builder(cfg, "ground_truth")(cfg)
+    keys = sorted(raw)
+    chosen = {keys[i]: raw[keys[i]] for i in frames if i < len(keys)}
+    if not chosen:
+        raise IndexError(f"frames {frames} out of range: the run has {len(keys)} evaluation frames")
+    decode_cfg = OmegaConf.to_container(cfg.decode, resolve=True)
+    predictions = builder(cfg, "decoder")(chosen, output_type=output_type, decode=decode_cfg, cfg=cfg)["results"]
+    from topomask.harness.stack import dataset
+
+    data_root = Path(dataset(cfg)["data_root"])
+    extent = (*cfg.range.x_m, *cfg.range.y_m)
+    paths = []
+    for index, key in zip(frames, chosen):
+        stem = f"{trained_dir.name}_{index:03d}_{output_type}"
+        title = f"{trained_dir.name} frame {index} {key} ({output_type}, tau={cfg.decode.tau})"
+        paths.append(draw_bev(gt[key], predictions[key], out / f"{stem}_bev.png", title, extent))
+        paths.append(draw_cameras(gt[key], predictions[key], data_root, out / f"{stem}_cams.png"))
+    return paths
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m topomask.viz", description=__doc__.split("\n")[0])
+    parser.add_argument("run", type=Path, help="a training run folder (runs/train/<hash>)")
+    parser.add_argument("overrides", nargs="*", help="decode.* overrides, e.g. decode.tau=0.5")
+    parser.add_argument("--frames", type=int, nargs="+", default=[0])
+    parser.add_argument("--output-type", default="mask", choices=["bezier", "mask", "fusion"])
+    parser.add_argument("--out", type=Path, default=Path("reports") / "figures")
+    args = parser.parse_intermixed_args(argv)
+    try:
+        paths = render_run(args.run, args.frames, args.output_type, args.out, args.overrides)
+    except (FileNotFoundError, IndexError, ValueError) as err:
+        print(f"[topomask] viz: {err}", file=sys.stderr)
+        return 1
+    print("\n".join(str(p) for p in paths))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

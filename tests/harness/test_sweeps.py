@@ -1,0 +1,60 @@
+"""Every sweep file resolves and validates; a smoke run of each produces its table end to end."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from conftest import TOY
+
+import topomask.report as report
+from topomask.harness.sweeps import sweep_cells, sweep_file
+from topomask.harness.tables import TableSpec
+from topomask.harness.tasks import TASKS
+from topomask.harness.validate import group_options, validate
+
+SWEEPS = group_options("sweeps")
+PAPER_TABLES = {
+    "proposal_configurations": 3, "multiple_proposal_ablation": 4, "multiple_proposal_ablation_train": 4,
+    "mask_head_enhancements": 4, "sensor_modalities_long_range": 8, "split_wise": 5, "near_split_comparison": 1,
+    "postprocess": 6, "threshold": 11, "centerline_vs_lane_divider": 10, "enhancements_across_heads": 3,
+    "lidar_gains": 8, "metric_modes": 1, "dataset_splits": 5,
+}
+
+
+def test_one_sweep_file_per_paper_table() -> None:
+    assert sorted(SWEEPS) == sorted(PAPER_TABLES)
+
+
+@pytest.mark.parametrize("name", SWEEPS)
+def test_sweep_resolves_and_every_cell_validates(name: str) -> None:
+    sweep = sweep_file(name)
+    spec = TableSpec.from_config(sweep.report, source=name)
+    assert spec.name == name and spec.paper_label
+    cells = sweep_cells(name)
+    assert len(cells) == PAPER_TABLES[name]
+    for cell in cells:
+        assert cell.cfg.sweep_name == name
+        validate(cell.cfg, cell.choices)
+
+
+def test_enhancement_rows_differ_only_in_the_enhancements() -> None:
+    cells = {c.choices["experiment"]: c for c in sweep_cells("mask_head_enhancements")}
+    assert cells["enh_base"].cfg.heads.bezier is False and list(cells["enh_base"].cfg.output.types) == ["mask"]
+    assert (cells["enh_aux_bezier"].choices["attention"], cells["enh_aux_bezier"].choices["matcher"]) == ("ma", "mm")
+    assert cells["enh_ml1m"].choices["matcher"] == "ml1m" and cells["enh_ml1m"].choices["attention"] == "ma"
+    assert (cells["enh_bda"].choices["attention"], cells["enh_bda"].choices["matcher"]) == ("bda", "ml1m")
+
+
+@pytest.mark.slow
+def test_smoke_every_sweep_produces_its_table(toy_runs: Path, tmp_path: Path) -> None:
+    overrides = [o for o in TOY if not o.startswith("trainer.max_steps")] + ["trainer.max_steps=2"]
+    out = tmp_path / "reports"
+    for name in SWEEPS:
+        cells = sweep_cells(name, overrides)
+        for cell in cells:
+            TASKS[cell.cfg.task](cell.cfg, list(cell.overrides))
+        paths = report.build_table(name, overrides, out, allow_partial=False)
+        for kind in ("csv", "tex", "md", "png"):
+            assert paths[kind].is_file() and paths[kind].stat().st_size > 0, (name, kind)
+        assert "\\toprule" in paths["tex"].read_text()
