@@ -1,5 +1,5 @@
-# BEV encoder small enough to train on a 2-core CPU: ResNet-18 + FPN-64, lift at 1/8 with 2 m depth bins and
-# 16 channels per voxel on a 100 x 52 x 5 grid (1 m cells at r50), C_BEV = 64.
+# BEV encoder small enough to train on a 2-core CPU: ResNet-18 + FPN-64, lift at 1/8 with 1 m depth bins and
+# 16 channels per voxel on a 100 x 52 x 5 grid (1 m cells at r50), 3x3 collapse conv, C_BEV = 64.
 # Network inputs: the synthetic world's 1/16-AV2 images, ImagePreprocess.paper_scaled(1/16, 1/16) (128 x 96).
 # Mirrors topomask.model.bev.presets.PRESETS["tiny"] (tests/model/bev/test_configs.py checks they agree).
 # The grid follows the `range` group (same cell counts: r100 doubles the cell size); cameras and the LiDAR
@@ -20,13 +20,13 @@ weights: null          # null | imagenet (torchvision download) | /path/to/resne
 fpn_channels: 64
 lift_stride: 8
 depth_min: 1.0
-depth_step: 2.0
+depth_step: 1.0
 depth_max: null        # null = just past the farthest grid corner
 camera_channels: 16
 lidar_vfe_channels: 8
 lidar_channels: 8
 lidar_convs: 1
 bev_channels: 64
-collapse_kernel: 1
+collapse_kernel: 3
 pool_backend: csr      # csr | index_add
 table_cache_size: 64

@@ -63,6 +63,8 @@ def test_crop_window_and_padding() -> None:
     front = rng.integers(0, 256, (128, 97, 3), dtype=np.uint8)  # portrait, 1/16 of AV2
     out, _ = pre(front, pinhole(100.0, 48.0, 64.0), "ring_front_center")
     pixels = np.rint(out.numpy().transpose(1, 2, 0) * 255).astype(np.uint8)
+    assert pre.content_size("ring_front_center", 97, 128) == (97, 96)
+    assert pre.content_size("ring_side_left", 128, 97) == (128, 95)
     assert np.array_equal(pixels[:, :97], front[22:22 + 96])
     assert not pixels[:, 97:].any()  # right padding to the common 128 px width
     other = rng.integers(0, 256, (97, 128, 3), dtype=np.uint8)

@@ -99,6 +99,11 @@ class ImagePreprocess:
         """``(width, height)`` of a ``width x height`` image after the resize."""
         return max(1, round(width * self.scale)), max(1, round(height * self.scale))
 
+    def content_size(self, camera: str, width: int, height: int) -> tuple[int, int]:
+        """``(width, height)`` of the real image inside the output canvas (the rest is zero padding)."""
+        new_w, new_h = self.resized_size(width, height)
+        return min(self.out_width, new_w), max(0, min(self.out_height, new_h - self.crop_top(camera)))
+
     def post_transform(self, camera: str, width: int, height: int) -> np.ndarray:
         """The 3 x 3 pixel map ``P`` (source pixels -> network-input pixels) for a ``width x height`` image."""
         new_w, new_h = self.resized_size(width, height)

@@ -56,13 +56,14 @@ PRESETS: dict[str, dict[str, Any]] = {
         camera_channels=64, lidar_vfe_channels=16, lidar_channels=16, lidar_convs=2, bev_channels=256,
         collapse_kernel=1,
     ),
-    # ResNet-18 + FPN-64, lift at 1/8 (the synthetic 128 x 96 inputs give 16 x 12 lift maps), 2 m depth bins
-    # (29 at +-50 m), 16 camera channels on 100 x 52 x 5, C_BEV = 64.
+    # ResNet-18 + FPN-64, lift at 1/8 (the synthetic 128 x 96 inputs give 16 x 12 lift maps), 1 m depth bins
+    # (58 at +-50 m; 2 m bins leave 56 % of the cells without a single lift sample, 1 m bins 35 %, see
+    # docs/bev-encoder.md), 16 camera channels on 100 x 52 x 5, a 3x3 collapse conv that fills the remaining
+    # holes, C_BEV = 64.
     "tiny": dict(
-        grid=TINY_GRID, backbone="resnet18", fpn_channels=64, lift_stride=8, depth_min=1.0, depth_step=2.0,
-        depth_max=None,
-        camera_channels=16, lidar_vfe_channels=8, lidar_channels=8, lidar_convs=1, bev_channels=64,
-        collapse_kernel=1,
+        grid=TINY_GRID, backbone="resnet18", fpn_channels=64, lift_stride=8, depth_min=1.0, depth_step=1.0,
+        depth_max=None, camera_channels=16, lidar_vfe_channels=8, lidar_channels=8, lidar_convs=1, bev_channels=64,
+        collapse_kernel=3,
     ),
 }
 
