@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 
 import cv2
@@ -107,4 +108,4 @@ def test_lidar_returns_ground_and_objects_to_long_range(log_dirs: list[Path]) ->
     assert r.max() > 150.0  # long range returns (walls, vehicles)
     assert np.sum(z > 2.0) > 0.05 * len(z)  # objects above the ground
     density = [np.sum((r >= a) & (r < a + 10)) / (np.pi * ((a + 10) ** 2 - a**2)) for a in (5, 25, 50, 90)]
-    assert all(x > y for x, y in zip(density, density[1:]))  # points per m^2 fall with distance
+    assert all(x > y for x, y in itertools.pairwise(density))  # points per m^2 fall with distance

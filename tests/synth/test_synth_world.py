@@ -139,7 +139,7 @@ def test_bad_preset_and_unwritable_cache_fail_fast(tmp_path: Path) -> None:
     blocker.write_text("x")
     cfg = make_config("tiny")
     t0 = time.perf_counter()
-    with pytest.raises(ValueError, match="not writable.*valid: a writable directory"):
+    with pytest.raises(ValueError, match=r"not writable.*valid: a writable directory"):
         generate_world(cfg, blocker / "world", progress=False)
     assert time.perf_counter() - t0 < 2.0
     assert main(["--preset", "tiny", "--out", str(blocker / "world")]) == 2

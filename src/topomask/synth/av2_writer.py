@@ -75,7 +75,8 @@ def _pts(a: np.ndarray) -> list[dict[str, float]]:
     return [{"x": round(float(p[0]), 2), "y": round(float(p[1]), 2), "z": round(float(p[2]), 2)} for p in a]
 
 
-def crop_ids(cmap: CityMap, centres: dict[int, np.ndarray], route_xy: np.ndarray, radius: float) -> dict[str, list[int]]:
+def crop_ids(cmap: CityMap, centres: dict[int, np.ndarray], route_xy: np.ndarray,
+             radius: float) -> dict[str, list[int]]:
     """Ids of map elements with a point within ``radius`` m of the route (P, 2), as AV2's per-log crops."""
     def near(points: np.ndarray) -> bool:
         d = np.linalg.norm(points[:, None, :2] - route_xy[None], axis=2)

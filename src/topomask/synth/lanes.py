@@ -15,6 +15,7 @@ neighbour is the opposite lane when they share the centre line).
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -182,7 +183,8 @@ def build_city_map(
         stations = [x for x in stations if all(abs(x - y) > 3.0 for y in special) or x in (a, b)]
         stations = np.array(sorted(set(stations) | set(special)))
 
-        def boundary(s0: float, s1: float, off_fn, forward: bool, spacing: float = BOUNDARY_SPACING_M) -> np.ndarray:  # type: ignore[no-untyped-def]
+        def boundary(s0: float, s1: float, off_fn, forward: bool, spacing: float = BOUNDARY_SPACING_M,  # type: ignore[no-untyped-def]
+                     g: _StreetGeom = g) -> np.ndarray:
             sv = np.linspace(s0, s1, max(2, int(np.ceil((s1 - s0) / spacing)) + 1))
             xy = g.at(sv, off_fn(sv))
             return _lift(xy if forward else xy[::-1], terrain)
@@ -222,7 +224,7 @@ def build_city_map(
             if has_pocket:
                 c0 = sign * (m / 2 + w / 2)
 
-                def centre_off(sv, c0=c0, p_start=p_start, fwd=direction == 1):  # type: ignore[no-untyped-def]
+                def centre_off(sv, c0=c0, p_start=p_start, fwd=direction == 1, taper=taper):  # type: ignore[no-untyped-def]
                     x = (sv - p_start) / taper if fwd else (p_start - sv) / taper
                     return c0 * (1.0 - _smoothstep(x))
 
@@ -233,8 +235,8 @@ def build_city_map(
                         continue
                     taper_piece = s0 < p_start + taper - 1e-6 if fwd else s1 > p_start - taper + 1e-6
                     # travel-left boundary is on the centre side: offset c + w/2 forward, c - w/2 backward
-                    left = boundary(s0, s1, lambda sv, f=centre_off: f(sv) - sign * w / 2, fwd, 2.0)
-                    right = boundary(s0, s1, lambda sv, f=centre_off: f(sv) + sign * w / 2, fwd, 2.0)
+                    left = boundary(s0, s1, lambda sv, f=centre_off, sg=sign: f(sv) - sg * w / 2, fwd, 2.0)
+                    right = boundary(s0, s1, lambda sv, f=centre_off, sg=sign: f(sv) + sg * w / 2, fwd, 2.0)
                     lid = lane_ids()
                     lanes[lid] = Lane(
                         lid, left, right, "SOLID_YELLOW", "NONE" if taper_piece else "SOLID_WHITE", False,
@@ -247,7 +249,7 @@ def build_city_map(
             order = list(order)
             for k in [*range(n), -1]:
                 chain = [grid[(direction, k, p)] for p in order if (direction, k, p) in grid]
-                for x, y in zip(chain[:-1], chain[1:]):
+                for x, y in itertools.pairwise(chain):
                     lanes[x].successors.append(y)
                     lanes[y].predecessors.append(x)
             pocket_chain = [p for p in order if (direction, -1, p) in grid]

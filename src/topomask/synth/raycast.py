@@ -22,6 +22,17 @@ import numpy as np
 from .terrain import terrain_gradient, terrain_height
 
 INF = 1e30
+NEAR = 0.05  # camera near plane (m)
+
+
+@numba.njit(cache=True)
+def _ifloor(x):  # type: ignore[no-untyped-def]
+    return int(math.floor(x))  # noqa: RUF046 (explicit int for numba typing)
+
+
+@numba.njit(cache=True)
+def _iceil(x):  # type: ignore[no-untyped-def]
+    return int(math.ceil(x))  # noqa: RUF046
 
 
 @numba.njit(cache=True)
@@ -69,7 +80,7 @@ def sample_texture(data, meta, level, lx, ly, res, base_rgba, out):  # type: ign
     nlev = meta.shape[0]
     if level > nlev - 1:
         level = nlev - 1.0
-    l0 = int(math.floor(level))
+    l0 = _ifloor(level)
     fr = level - l0
     for ch in range(4):
         out[ch] = 0.0
@@ -104,7 +115,10 @@ def sample_texture(data, meta, level, lx, ly, res, base_rgba, out):  # type: ign
 
 @numba.njit(cache=True)
 def ray_box(obj, ox, oy, oz, dx, dy, dz):  # type: ignore[no-untyped-def]
-    """Slab test of unit ray (o, d) with box ``obj`` (12,): (t, face) with face 0..5 = -x,+x,-y,+y,-z,+z, or (-1, -1)."""
+    """Slab test of unit ray (o, d) with box ``obj`` (12,).
+
+    Returns (t, face), face 0..5 = -x, +x, -y, +y, -z, +z in the box frame, or (-1, -1) for a miss.
+    """
     c = math.cos(obj[3])
     s = math.sin(obj[3])
     rx = ox - obj[0]
@@ -180,13 +194,14 @@ def _object_albedo(obj, face, px, py, pz, sky_h0, sky_h1, sky_h2, out):  # type:
     lz = pz - obj[2]
     if kind == 1 and face < 4:
         u = ly if face < 2 else lx
-        if lz > 2.0 and (lz % 3.4) > 1.1 and (lz % 3.4) < 2.6 and ((u + 100.0) % 3.0) > 0.8 and ((u + 100.0) % 3.0) < 2.3:
+        floor_z, bay = lz % 3.4, (u + 100.0) % 3.0
+        if lz > 2.0 and 1.1 < floor_z < 2.6 and 0.8 < bay < 2.3:
             r = 0.12 + 0.35 * sky_h0
             g = 0.14 + 0.35 * sky_h1
             b = 0.18 + 0.35 * sky_h2
             refl = 0.05
     elif kind == 2:
-        k = 0.7 + 0.5 * _hash01(int(math.floor(px / 0.5)), int(math.floor(py / 0.5)), int(math.floor(pz / 0.5)))
+        k = 0.7 + 0.5 * _hash01(_ifloor(px / 0.5), _ifloor(py / 0.5), _ifloor(pz / 0.5))
         r *= k
         g *= k
         b *= k
@@ -245,10 +260,11 @@ def render_camera(R, origin, fx, fy, cx, cy, width, height, waves, base, lip, te
                     corners[k, 1] = R[0, 1] * wx + R[1, 1] * wy + R[2, 1] * wz
                     corners[k, 2] = R[0, 2] * wx + R[1, 2] * wy + R[2, 2] * wz
                     k += 1
+        # image bounding box of the box clipped to the near plane z = NEAR (corners + edge crossings)
         nfront = 0
         u0, u1, v0, v1 = 1e9, -1e9, 1e9, -1e9
         for k in range(8):
-            if corners[k, 2] > 0.05:
+            if corners[k, 2] > NEAR:
                 nfront += 1
                 pu = fx * corners[k, 0] / corners[k, 2] + cx
                 pv = fy * corners[k, 1] / corners[k, 2] + cy
@@ -259,11 +275,27 @@ def render_camera(R, origin, fx, fy, cx, cy, width, height, waves, base, lip, te
         if nfront == 0:
             continue
         if nfront < 8:
-            u0, u1, v0, v1 = 0.0, width - 1.0, 0.0, height - 1.0
-        iu0 = max(0, int(math.floor(u0)))
-        iu1 = min(width - 1, int(math.ceil(u1)))
-        iv0 = max(0, int(math.floor(v0)))
-        iv1 = min(height - 1, int(math.ceil(v1)))
+            for k in range(8):
+                for bit in (1, 2, 4):
+                    j = k ^ bit
+                    if j < k:
+                        continue
+                    za, zb = corners[k, 2], corners[j, 2]
+                    if (za > NEAR) == (zb > NEAR):
+                        continue
+                    f = (NEAR - za) / (zb - za)
+                    qx = corners[k, 0] + f * (corners[j, 0] - corners[k, 0])
+                    qy = corners[k, 1] + f * (corners[j, 1] - corners[k, 1])
+                    pu = fx * qx / NEAR + cx
+                    pv = fy * qy / NEAR + cy
+                    u0 = min(u0, pu)
+                    u1 = max(u1, pu)
+                    v0 = min(v0, pv)
+                    v1 = max(v1, pv)
+        iu0 = max(0, _ifloor(u0))
+        iu1 = min(width - 1, _iceil(u1))
+        iv0 = max(0, _ifloor(v0))
+        iv1 = min(height - 1, _iceil(v1))
         for v in range(iv0, iv1 + 1):
             for u in range(iu0, iu1 + 1):
                 t, face = ray_box(ob, ox, oy, oz, dirs[v, u, 0], dirs[v, u, 1], dirs[v, u, 2])
@@ -398,8 +430,8 @@ def cast_lidar(R, origin, elevations, n_az, waves, base, lip, tex_data, tex_meta
             k0, k1 = 0, n_az - 1
             lo_e, hi_e = emin, emax
         else:
-            k0 = int(math.floor((ac + lo_a + math.pi) / (2 * math.pi) * n_az - 0.5)) - 1
-            k1 = int(math.ceil((ac + hi_a + math.pi) / (2 * math.pi) * n_az - 0.5)) + 1
+            k0 = _ifloor((ac + lo_a + math.pi) / (2 * math.pi) * n_az - 0.5) - 1
+            k1 = _iceil((ac + hi_a + math.pi) / (2 * math.pi) * n_az - 0.5) + 1
         if hi_e + 0.02 < emin or lo_e - 0.02 > emax:
             continue
         for kk in range(k0, k1 + 1):

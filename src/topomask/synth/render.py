@@ -11,6 +11,7 @@ reflectivity scaled to AV2's 0-255 range (asphalt ~10-15, paint ~90-150); ranges
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -66,16 +67,20 @@ def render_images(city: City, cams: list[Camera], ego_R: np.ndarray, ego_t: np.n
     return out
 
 
+@lru_cache(maxsize=8)
+def _vignette(h: int, w: int) -> np.ndarray:
+    """Lens fall-off (h, w, 1) float32: 12 % darker in the corners."""
+    yy, xx = np.mgrid[0:h, 0:w]
+    r2 = ((xx - w / 2) / (w / 2)) ** 2 + ((yy - h / 2) / (h / 2)) ** 2
+    return (1.0 - 0.12 * r2).astype(np.float32)[..., None]
+
+
 def _develop(img: np.ndarray, visit: Visit, rng: np.random.Generator) -> np.ndarray:
     """Exposure, white balance, vignetting and noise: linear float (H, W, 3) -> uint8 RGB."""
-    h, w = img.shape[:2]
     luma = float(np.mean(img @ np.array([0.3, 0.59, 0.11], np.float32)))
     auto = (0.45 / max(luma, 1e-3)) ** 0.5
     gain = visit.exposure * np.clip(auto, 0.7, 1.6) * np.asarray(visit.white_balance, np.float32)
-    yy, xx = np.mgrid[0:h, 0:w]
-    r2 = ((xx - w / 2) / (w / 2)) ** 2 + ((yy - h / 2) / (h / 2)) ** 2
-    vignette = (1.0 - 0.12 * r2).astype(np.float32)[..., None]
-    out = img * gain * vignette + rng.normal(0.0, 0.012, size=img.shape).astype(np.float32)
+    out = img * gain * _vignette(*img.shape[:2]) + rng.normal(0.0, 0.012, size=img.shape).astype(np.float32)
     return np.clip(out * 255.0 + 0.5, 0, 255).astype(np.uint8)
 
 
@@ -89,7 +94,7 @@ def render_lidar(city: City, lidar: Lidar, ego_R: np.ndarray, ego_t: np.ndarray,
     t = city.terrain
     rng_m, refl, cosi = cast_lidar(R, o, lidar.elevations, lidar.azimuth_steps, t.waves, t.base_m, t.lipschitz,
                                    data, meta, frame, base, objs, lidar.max_range_m)
-    nb, na = rng_m.shape
+    na = rng_m.shape[1]
     power = refl * cosi / np.maximum(rng_m / 100.0, 1e-3) ** 2
     threshold = DETECTION_POWER * np.exp(0.35 * rng.normal(size=rng_m.shape))
     keep = (rng_m > 0) & (power > threshold)

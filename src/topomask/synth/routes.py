@@ -127,7 +127,8 @@ def drive(path: np.ndarray, terrain: Terrain, v_target: float, v0: float, times_
     return Trajectory(times_s, trans, rot, np.interp(s_t, s_path, v))
 
 
-def vehicle_boxes(xy: np.ndarray, heading: float, terrain: Terrain, rgb: tuple[float, float, float]) -> list[list[float]]:
+def vehicle_boxes(xy: np.ndarray, heading: float, terrain: Terrain,
+                  rgb: tuple[float, float, float]) -> list[list[float]]:
     """A car as two boxes (body, glass cabin): 4.6 x 1.85 m, 1.5 m tall, on the ground at ``xy``."""
     z = float(terrain.height(xy[0], xy[1]))
     c, s = np.cos(heading), np.sin(heading)
