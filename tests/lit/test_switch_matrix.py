@@ -72,3 +72,20 @@ def test_lidar_batches_need_a_lidar_encoder() -> None:
     module = module_from_config(tiny_config(cameras=2, lidar=False))
     with pytest.raises(ValueError, match="camera-only encoder"):
         module(random_batch(1, True, cameras=2, image_hw=(64, 96)))
+
+
+def test_bf16_mixed_precision_decoder_step_is_finite() -> None:
+    """trainer.precision=bf16-mixed wraps the step in autocast; the decoder runs in bf16, the criterion and matcher
+    in float32. (The BEV encoder runs in float32 here: its CPU sparse voxel pooling has no bf16 kernel.)"""
+    torch.manual_seed(0)
+    module = module_from_config(tiny_config("bda", "ml1m", cameras=2))
+    batch = random_batch(2, False, cameras=2, image_hw=(64, 96))
+    bev = module.bev_encoder(batch["images"], batch["intrinsics"], batch["cam_to_ego"], None)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        outputs = module.decoder(bev)
+        losses = module.criterion(outputs, batch["targets"])
+    assert outputs["pred_masks"].dtype == torch.bfloat16
+    assert losses["loss"].dtype == torch.float32 and torch.isfinite(losses["loss"])
+    losses["loss"].backward()
+    grads = [p.grad for p in module.parameters() if p.grad is not None]
+    assert grads and all(torch.isfinite(g).all() for g in grads)

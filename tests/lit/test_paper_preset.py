@@ -1,0 +1,55 @@
+"""model=paper with bev=paper: the paper's exact hyper-parameters, one forward/backward at batch 1 on CPU.
+
+Small images (7 x 64 x 96) keep the ResNet-50 cheap; the BEV grid, decoder and loss are the paper's
+(200 x 104 x 20 grid, 200 queries, hidden 256, 6 + 10 layers, 12544 sampled points).
+"""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from omegaconf import OmegaConf
+
+from tests.lit.builders import camera_rig
+from topomask.harness.resolvers import CONF_DIR
+from topomask.lit.factory import module_from_config
+from topomask.model.targets import LaneTargets
+from topomask.raster import BevGrid, build_targets
+
+
+def load(group: str, name: str) -> dict:
+    return OmegaConf.to_container(OmegaConf.load(CONF_DIR / group / f"{name}.yaml"))
+
+
+def test_paper_preset_hyper_parameters_and_one_step() -> None:
+    torch.manual_seed(0)
+    cfg = {"model": load("model", "paper"), "attention": load("attention", "bda"), "matcher": load("matcher", "ml1m"),
+           "heads": load("heads", "default"), "bev": {"preset": "paper"}, "sensor": {"use_lidar": False}}
+    module = module_from_config(cfg)
+    decoder, criterion = module.decoder, module.criterion
+    assert module.bev_encoder.grid == BevGrid.paper()
+    assert decoder.decoder.query_feat.num_embeddings == 200 and decoder.decoder.query_feat.embedding_dim == 256
+    assert len(decoder.pixel_decoder.layers) == 6 and len(decoder.decoder.layers) == 10
+    assert decoder.pixel_decoder.num_levels == 3
+    m = criterion.matcher
+    assert (m.cost_class, m.cost_mask, m.cost_dice, m.cost_bezier, m.num_points) == (2.0, 5.0, 5.0, 5.0, 12544)
+    w = criterion.weights
+    assert (w.cls, w.mask, w.dice, w.bezier, w.offset, w.height) == (2.0, 5.0, 5.0, 5.0, 20.0, 50.0)
+    assert float(criterion.class_weight[-1]) == pytest.approx(0.1)
+    o = module.optim
+    assert (o.lr, o.weight_decay, o.encoder_lr_mult, o.warmup_steps, o.poly_power) == (3e-4, 1e-2, 0.1, 1000, 0.9)
+
+    line = torch.stack([torch.linspace(-45, 45, 30), torch.full((30,), 1.5), torch.zeros(30)], 1).double().numpy()
+    targets = LaneTargets.from_frame_targets(build_targets([line], BevGrid.paper()), torch.zeros(1, 1).numpy())
+    intrinsics, cam_to_ego = camera_rig(1, 7, (64, 96))
+    batch = {"images": torch.rand(1, 7, 3, 64, 96), "intrinsics": intrinsics, "cam_to_ego": cam_to_ego,
+             "lidar": None, "targets": [targets]}
+    outputs, losses = module.compute_losses(batch)
+    assert outputs["pred_masks"].shape == (1, 200, 200, 104)
+    assert outputs["pred_offsets"].shape == (1, 200, 2, 200, 104)
+    assert outputs["pred_beziers"].shape == (1, 200, 4, 3) and outputs["pred_topology"].shape == (1, 200, 200)
+    assert len(outputs["aux_outputs"]) == 10
+    assert torch.isfinite(losses["loss"])
+    losses["loss"].backward()
+    assert all(p.grad is not None for p in module.decoder.parameters())
+    assert module.bev_encoder.backbone.parameters().__next__().grad is not None
