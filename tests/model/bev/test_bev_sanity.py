@@ -35,3 +35,19 @@ def test_ground_and_lift_coverage_of_a_front_camera() -> None:
     assert lift[row(23.0), col(3.44)]
     assert lift.sum() < ground.sum()  # lift samples are points: they miss cells
     assert not lift[grid.height // 2 + 5:].any()  # nothing behind the camera
+
+
+def test_ground_depth_onehot_hits_the_ground_plane() -> None:
+    import torch
+
+    from topomask.model.bev.geometry import depth_bin_centres
+    from topomask.model.bev.sanity import ground_depth_onehot
+
+    rig = front_rig()  # camera 1.5 m above the ground, f = 50 px, principal point row 48
+    depths = depth_bin_centres(0.5, 60.5, 1.0)
+    onehot = ground_depth_onehot(rig, (96, 128), depths)
+    assert onehot.shape == (1, 96, 128, 60)
+    assert not onehot[0, :48].any()  # at or above the horizon: no ground hit
+    # pixel row 72 (centre v = 72.5) is 24.5 px below the axis: ground at depth 1.5 * 50 / 24.5 = 3.06 m -> bin 2
+    assert int(onehot[0, 72, 64].argmax()) == 2 and onehot[0, 72].sum() == 128
+    assert torch.all(onehot.sum(-1) <= 1)

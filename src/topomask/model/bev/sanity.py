@@ -3,11 +3,16 @@
 * ``lidar-overlay``: projects a log's LiDAR sweep into the seven *pre-processed* network-input images with the
   transformed intrinsics, so the whole chain (calibration, resize, crop, extrinsics) is checked at once.
 * ``frusta``: which BEV cells the cameras' lift samples reach, computed from the encoder's own pooling table.
+* ``ground-splat``: lifts every image pixel's RGB to where its ray meets the ground plane (a one-hot depth),
+  splats it with the encoder's pooling tables and draws the map's lane centrelines on top with
+  ``BevGrid.world_to_grid``: road paint and centrelines line up only if calibration, pre-processing, lift,
+  pooling and the BEV layout all agree with the raster targets' convention.
 
 Usage::
 
     python -m topomask.model.bev.sanity lidar-overlay --log LOG_DIR --preprocess tiny --out overlay.png
     python -m topomask.model.bev.sanity frusta --log LOG_DIR --preset paper --preprocess paper --out frusta.png
+    python -m topomask.model.bev.sanity ground-splat --log LOG_DIR --preset tiny --preprocess tiny --out splat.png
 """
 
 from __future__ import annotations
@@ -30,7 +35,7 @@ from topomask.model.bev.geometry import covering_depth_max, depth_bin_centres
 from topomask.model.bev.image_transform import ImagePreprocess
 from topomask.model.bev.presets import IMAGE_PREPROCESS, PRESETS, RING_CAMERAS
 from topomask.model.bev.rig import CameraRig, rig_from_calibration
-from topomask.model.bev.voxel_pool import build_pooling_table
+from topomask.model.bev.voxel_pool import build_pooling_table, voxel_pool
 from topomask.raster.grid import BevGrid
 
 #: AV2 ring cameras in a 3 x 3 picture layout (None = empty panel).
@@ -165,10 +170,78 @@ def plot_frusta(rig: CameraRig, grid: BevGrid, ground: np.ndarray, lift: np.ndar
     write_bytes_atomic(out, _png(fig))
 
 
+def ground_depth_onehot(rig: CameraRig, image_hw: tuple[int, int], depths: torch.Tensor,
+                        ground_z: float = 0.0) -> torch.Tensor:
+    """One-hot depth ``(N, H, W, D)`` at the bin where each pixel's ray meets ``z = ground_z`` (ego); zero for rays
+    that miss the ground within the depth range."""
+    from topomask.model.bev.geometry import feature_pixel_centres
+
+    uu, vv = feature_pixel_centres(image_hw, image_hw)
+    pix = torch.stack([uu, vv, torch.ones_like(uu)], -1).numpy()  # (H, W, 3)
+    step = float(depths[1] - depths[0])
+    edges_lo = float(depths[0]) - step / 2
+    onehot = torch.zeros(len(rig.names), *image_hw, len(depths))
+    for i in range(len(rig.names)):
+        rays = pix @ np.linalg.inv(rig.intrinsics[i]).T  # camera points at depth 1
+        rot, trans = rig.cam_to_ego[i][:3, :3], rig.cam_to_ego[i][:3, 3]
+        dz = rays @ rot[2]  # ego z change per metre of camera depth
+        with np.errstate(divide="ignore", invalid="ignore"):
+            depth = (ground_z - trans[2]) / dz
+        index = np.floor((depth - edges_lo) / step)
+        ok = (dz < 0) & (index >= 0) & (index < len(depths))
+        n_h, n_w = np.nonzero(ok)
+        onehot[i, n_h, n_w, torch.from_numpy(index[ok].astype(np.int64))] = 1.0
+    return onehot
+
+
+def ground_splat(log_dir: Path, preset: str, preprocess: ImagePreprocess, out: Path,
+                 cameras: Sequence[str] = RING_CAMERAS) -> float:
+    """Save the ground-splat figure; returns the fraction of BEV cells that received colour."""
+    from topomask.av2 import SensorLog, compute_midpoint_line
+
+    log = SensorLog(log_dir)
+    grid = PRESETS[preset]["grid"]
+    rig = rig_from_calibration(log.calibration, cameras, preprocess, log.log_id)
+    ts = int(log.camera_timestamps(cameras[0])[0])
+    images = []
+    for name in cameras:
+        stamps = np.asarray(log.camera_timestamps(name))
+        path = log.camera_path(name, int(stamps[np.argmin(np.abs(stamps - ts))]))
+        bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        if bgr is None:
+            raise FileNotFoundError(f"log {log.log_id}, camera {name!r}: cannot read {path}")
+        images.append(preprocess(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), log.calibration[name].K, name)[0])
+    image_hw = (preprocess.out_height, preprocess.out_width)
+    depths = depth_bin_centres(0.5, covering_depth_max(grid, 0.5, 0.5), 0.5)
+    K, E = rig.tensors(torch.float64)
+    table = build_pooling_table(K, E, image_hw, image_hw, depths, grid)  # lift at full image resolution
+    depth = ground_depth_onehot(rig, image_hw, depths)
+    rgb1 = torch.cat([torch.stack(images).permute(0, 2, 3, 1), torch.ones(len(cameras), *image_hw, 1)], -1)
+    pooled = voxel_pool(depth.reshape(-1), rgb1.reshape(-1, 4), table).view(grid.z_bins, grid.height, grid.width, 4)
+    bev = pooled.sum(0)
+    colour = (bev[..., :3] / bev[..., 3:].clamp(min=1)).numpy()
+    filled = float((bev[..., 3] > 0).float().mean())
+    ego_from_city = log.poses.at(ts).inverse()
+    fig, ax = plt.subplots(figsize=(6, 10))
+    ax.imshow(colour, interpolation="nearest")
+    for lane in log.map.lane_segments.values():
+        centre, _ = compute_midpoint_line(lane.left_boundary, lane.right_boundary)
+        rc = grid.world_to_grid(ego_from_city.transform_points(centre)[:, :2])
+        ax.plot(rc[:, 1], rc[:, 0], color="red", lw=0.8)
+    ax.set_xlim(-0.5, grid.width - 0.5)
+    ax.set_ylim(grid.height - 0.5, -0.5)
+    ax.set_xlabel("grid column (0 = y_max, left)")
+    ax.set_ylabel("grid row (0 = x_max, forward)")
+    ax.set_title(f"image RGB lifted to the ground plane and splatted ({100 * filled:.0f}% of cells)\n"
+                 f"red: map lane centrelines via BevGrid.world_to_grid\nlog {log.log_id}, t {ts}", fontsize=8)
+    write_bytes_atomic(out, _png(fig))
+    return filled
+
+
 def main(argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description="BEV encoder sanity plots")
     sub = parser.add_subparsers(dest="tool", required=True)
-    for name in ("lidar-overlay", "frusta"):
+    for name in ("lidar-overlay", "frusta", "ground-splat"):
         p = sub.add_parser(name)
         p.add_argument("--log", type=Path, required=True, help="an AV2-layout sensor log directory")
         p.add_argument("--preprocess", choices=sorted(IMAGE_PREPROCESS), default="tiny")
@@ -176,7 +249,7 @@ def main(argv: Sequence[str] | None = None) -> None:
                        help="images are this times AV2 resolution (e.g. 1 for real AV2 calibration with the tiny "
                             "preprocess); default: the preset's own")
         p.add_argument("--out", type=Path, required=True)
-        if name == "frusta":
+        if name in ("frusta", "ground-splat"):
             p.add_argument("--preset", choices=sorted(PRESETS), default="tiny")
     args = parser.parse_args(argv)
     preprocess = IMAGE_PREPROCESS[args.preprocess]
@@ -186,6 +259,10 @@ def main(argv: Sequence[str] | None = None) -> None:
     if args.tool == "lidar-overlay":
         counts = lidar_overlay(args.log, preprocess, args.out)
         print(f"wrote {args.out}; points per camera: {counts}")
+        return
+    if args.tool == "ground-splat":
+        filled = ground_splat(args.log, args.preset, preprocess, args.out)
+        print(f"wrote {args.out}; cells coloured: {100 * filled:.1f}%")
         return
     from topomask.av2 import read_calibration
 
