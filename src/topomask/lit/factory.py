@@ -86,10 +86,18 @@ def bev_channels(encoder: nn.Module) -> list[int]:
 
 
 def bev_encoder_from_config(cfg: Mapping) -> nn.Module:
-    """``topomask.model.bev.build_encoder(bev.preset, use_lidar=sensor.use_lidar, **bev.overrides)``."""
+    """The BEV encoder of ``cfg.bev``.
+
+    Either its ``_target_`` form (``conf/bev/*.yaml``, instantiated by Hydra; ``cfg`` resolved) or
+    ``{preset, overrides}``: ``topomask.model.bev.build_encoder(preset, use_lidar=sensor.use_lidar, **overrides)``.
+    """
+    bev, sensor = _plain(cfg["bev"]), _plain(cfg.get("sensor"))
+    if "_target_" in bev:
+        from hydra.utils import instantiate
+
+        return instantiate(bev)
     from topomask.model.bev import build_encoder
 
-    bev, sensor = _plain(cfg["bev"]), _plain(cfg.get("sensor"))
     return build_encoder(bev["preset"], use_lidar=bool(sensor.get("use_lidar", False)), **bev.get("overrides", {}))
 
 

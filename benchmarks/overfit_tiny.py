@@ -1,0 +1,114 @@
+"""Overfit check: the tiny TopoMaskV3 trained on 2 synthetic keyframes must fit those keyframes.
+
+End to end on CPU: the ``tiny`` synthetic world (``topomask.synth``) -> OpenLane-V2 ground truth
+(``topomask.gt``, r50, original split) -> the first two training keyframes -> raster targets ->
+``model=tiny bev=tiny`` trained by a Lightning Trainer on those two frames (batch 2) -> every
+``--eval-every`` steps the validation scorer decodes the ``mask`` / ``bezier`` / ``fusion`` outputs
+and scores them on the same two frames (GT resampled to 11 points as OpenLane-V2 validation GT).
+Training stops as soon as the ``--output`` path reaches ``DET_l >= --det`` and ``OLS_l >= --ols``
+(v1.1), or after ``--max-steps``. Prints the step count, wall time and the metrics; exits 1 when
+the targets were not reached.
+
+Example::
+
+    python benchmarks/overfit_tiny.py --work /tmp/overfit --max-steps 1500
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import lightning.pytorch as pl
+import torch
+from omegaconf import OmegaConf
+
+from topomask.gt.build import build_dataset
+from topomask.gt.formats import read_collection, subsample_lines
+from topomask.harness.resolvers import CONF_DIR
+from topomask.lit.datamodule import OpenLaneV2DataModule
+from topomask.lit.factory import module_from_config
+from topomask.lit.validation import ValidationScorer
+from topomask.model.bev import IMAGE_PREPROCESS
+from topomask.synth.config import make_config
+from topomask.synth.world import generate_world
+
+
+class StopWhenFitted(pl.Callback):
+    """Stop training once ``<output>/v1.1/DET_l`` and ``OLS_l`` reach their targets; keeps the history."""
+
+    def __init__(self, output: str, det: float, ols: float) -> None:
+        self.output, self.det, self.ols = output, det, ols
+        self.history: list[tuple[int, float, dict[str, float]]] = []
+        self.reached_at: int | None = None
+        self.start = time.perf_counter()
+
+    def on_validation_end(self, trainer: pl.Trainer, pl_module: pl.LightningModule) -> None:
+        metrics = {k[4:]: float(v) for k, v in trainer.callback_metrics.items() if k.startswith("val/")}
+        step, elapsed = trainer.global_step, time.perf_counter() - self.start
+        self.history.append((step, elapsed, metrics))
+        det, ols = metrics.get(f"{self.output}/v1.1/DET_l", 0.0), metrics.get(f"{self.output}/v1.1/OLS_l", 0.0)
+        shown = {k: round(v, 3) for k, v in metrics.items() if k.endswith(("/DET_l", "/TOP_ll", "/OLS_l"))
+                 and "/v1.1/" in k}
+        print(f"step {step:5d}  {elapsed:7.1f} s  loss {float(trainer.callback_metrics.get('train/loss', 0)):.2f}  "
+              f"{shown}", flush=True)
+        if det >= self.det and ols >= self.ols and self.reached_at is None:
+            self.reached_at = step
+            trainer.should_stop = True
+
+
+def load(group: str, name: str) -> dict:
+    return OmegaConf.to_container(OmegaConf.load(CONF_DIR / group / f"{name}.yaml"))
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--work", type=Path, default=Path(".cache/overfit_tiny"), help="world + GT folder")
+    parser.add_argument("--attention", default="bda", choices=["ma", "bda"])
+    parser.add_argument("--matcher", default="ml1m", choices=["mm", "ml1m"])
+    parser.add_argument("--max-steps", type=int, default=1500)
+    parser.add_argument("--eval-every", type=int, default=50)
+    parser.add_argument("--output", default="mask", choices=["mask", "bezier", "fusion"])
+    parser.add_argument("--det", type=float, default=0.9)
+    parser.add_argument("--ols", type=float, default=0.8)
+    parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    t0 = time.perf_counter()
+    world = generate_world(make_config("tiny", seed=0, workers=1), args.work / "world", progress=False)
+    dataset = build_dataset(world, args.work / "gt", "r50", "original", workers=1, progress=False)
+    train = read_collection(dataset.collections["train"])
+    keys = sorted(train)[:2]
+    frames = {k: train[k] for k in keys}
+    gt = {k: subsample_lines(train[k], 20) for k in keys}  # 201 -> 11 points, as validation GT
+    print(f"data ready in {time.perf_counter() - t0:.1f} s: frames {keys}, lanes "
+          f"{[len(f['annotation']['lane_centerline']) for f in frames.values()]}", flush=True)
+
+    pl.seed_everything(args.seed, workers=True, verbose=False)
+    cfg = {"model": load("model", "tiny"), "attention": load("attention", args.attention),
+           "matcher": load("matcher", args.matcher), "heads": load("heads", "default"), "bev": {"preset": "tiny"},
+           "sensor": {"use_lidar": False}}
+    module = module_from_config(cfg)
+    grid = module.bev_encoder.grid
+    module.val_scorer = ValidationScorer(gt, grid, decode=load("decode", "default"), topology_modes=("v1.1",))
+    dm = OpenLaneV2DataModule(frames, frames, world, grid, IMAGE_PREPROCESS["tiny"], batch_size=2, seed=args.seed)
+    stopper = StopWhenFitted(args.output, args.det, args.ols)
+    trainer = pl.Trainer(accelerator="cpu", max_steps=args.max_steps, gradient_clip_val=35.0, logger=False,
+                         enable_checkpointing=False, enable_progress_bar=False, enable_model_summary=False,
+                         check_val_every_n_epoch=None, val_check_interval=args.eval_every, num_sanity_val_steps=0,
+                         callbacks=[stopper])
+    trainer.fit(module, datamodule=dm)
+    steps, elapsed, metrics = stopper.history[-1]
+    print(f"\n{args.attention}/{args.matcher}: {'REACHED' if stopper.reached_at else 'NOT reached'} "
+          f"{args.output} DET_l >= {args.det} and OLS_l >= {args.ols} after {steps} steps, {elapsed:.0f} s training")
+    for output in ("mask", "bezier", "fusion"):
+        print(f"  {output:6s} " + "  ".join(f"{name} {metrics.get(f'{output}/v1.1/{name}', float('nan')):.3f}"
+                                            for name in ("DET_l", "DET_l_ch", "TOP_ll", "OLS_l")))
+    return 0 if stopper.reached_at else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
