@@ -1,0 +1,64 @@
+"""The harness on topomask's own stack: tiny synthetic world -> GT -> tiny TopoMaskV3 -> records.
+
+Two optimisation steps only: this checks the wiring (world and GT built on first use, training,
+raw-output cache, Bezier / mask / fusion decoding, scoring in every topology mode, re-decoding
+without the network, report, pictures), not the scores.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import topomask.report as report
+
+ARGS = ["data=synthetic_tiny", "trainer.max_steps=2", "checkpoint_every_n_steps=1", "trainer.enable_progress_bar=false"]
+METRICS = {"DET_l", "DET_l_ch", "TOP_ll", "OLS_l"}
+
+
+def _run(module: str, args: list[str], cwd: Path) -> subprocess.CompletedProcess:
+    env = dict(os.environ, TOPOMASK_RUNS=str(cwd / "runs"), TOPOMASK_CACHE=str(cwd / "cache"), OMP_NUM_THREADS="2")
+    proc = subprocess.run([sys.executable, "-m", module, *args], cwd=cwd, env=env, capture_output=True, text=True,
+                          timeout=900)
+    assert proc.returncode == 0, f"stdout:\n{proc.stdout[-4000:]}\nstderr:\n{proc.stderr[-4000:]}"
+    return proc
+
+
+@pytest.mark.slow
+def test_tiny_run_on_the_real_stack(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    first = _run("topomask.run", ARGS, tmp_path)
+    for word in ("bezier", "mask", "fusion", "v1.1", "remapped", "fixed", "OLS_l", "record"):
+        assert word in first.stdout
+    runs = tmp_path / "runs"
+    (train_record,) = runs.glob("train/*/final_metrics.json")
+    trained = json.loads(train_record.read_text())
+    assert trained["steps"] == 2 and trained["network_batches"] > 0
+    assert set(trained["metrics"]) == {"bezier", "mask", "fusion"}
+    for modes in trained["metrics"].values():
+        assert set(modes) == {"v1.1", "remapped", "fixed"}
+        for values in modes.values():
+            assert set(values) >= METRICS and all(0.0 <= values[m] <= 1.0 for m in METRICS)
+    (prepared,) = runs.glob("prepare/*/final_metrics.json")
+    stats = json.loads(prepared.read_text())["metrics"]
+    assert stats["n_train"] > 0 and stats["n_val"] > 0 and 0.0 <= stats["overlap_5m"] <= 1.0
+
+    _run("topomask.run", ["-m", "task=eval", "decode.tau=0.5,0.9", *ARGS], tmp_path)
+    evals = [json.loads(p.read_text()) for p in runs.glob("train/*/eval/*/final_metrics.json")]
+    redecoded = [e for e in evals if e["config"]["decode"]["tau"] in (0.5, 0.9)]
+    assert len(redecoded) == 2 and all(e["network_batches"] == 0 for e in redecoded)
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("TOPOMASK_RUNS", str(runs))
+    monkeypatch.setenv("TOPOMASK_CACHE", str(tmp_path / "cache"))
+    paths = report.build_table("threshold", ARGS, tmp_path / "reports", allow_partial=True)
+    md = paths["md"].read_text()
+    assert "| 0.5 |" in md and "| 0.9 |" in md and "| 0.01 | -- |" in md
+
+    pictures = _run("topomask.viz", [str(train_record.parent), "--output-type", "fusion", "--out", "figs"], tmp_path)
+    written = [tmp_path / line for line in pictures.stdout.split() if line.endswith(".png")]
+    assert len(written) == 2 and all(p.stat().st_size > 1000 for p in written)
