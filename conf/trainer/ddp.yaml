@@ -10,3 +10,8 @@ num_nodes: 1
 strategy: ddp
 sync_batchnorm: true
 use_distributed_sampler: true
+# submitit requeues preempted / timed-out jobs itself; Lightning's own SLURM auto-requeue would
+# race it (Lightning#10601), so it is off. Only rank 0 prepares data, evaluates and writes records.
+plugins:
+  - _target_: lightning.pytorch.plugins.environments.SLURMEnvironment
+    auto_requeue: false

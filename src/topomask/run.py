@@ -62,7 +62,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         "trained_dir": str(result.trained_dir) if result.trained_dir else None,
     }
     write_json_atomic(Path(hydra_cfg.runtime.output_dir) / "job.json", summary)
-    if cfg.task != "prepare":
+    if cfg.task != "prepare" and result.record is not None:
         print(results_table(result.record.metrics))
     print(f"[topomask] {result.action}: record {result.record_path}")
     return summary

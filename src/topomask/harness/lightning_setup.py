@@ -13,6 +13,7 @@ from typing import Any
 
 import lightning.pytorch as pl
 import torch
+from hydra.errors import InstantiationException
 from hydra.utils import instantiate
 from lightning.pytorch.callbacks import ModelCheckpoint, ProgressBar
 from omegaconf import DictConfig, OmegaConf
@@ -54,8 +55,11 @@ def build_loggers(cfg: DictConfig, job_dir: Path, attempt: int, run_name: str) -
             kwargs["run_name"] = run_name
         try:
             logger = instantiate(node, **kwargs)
-        except ImportError as err:
-            raise ImportError(f"logger={name} needs an extra package: {err}") from err
+        except (ImportError, InstantiationException) as err:
+            cause = err.__cause__ or err
+            if isinstance(cause, ImportError) or "available" in str(cause) or "install" in str(cause).lower():
+                raise ImportError(f"logger={name} needs an extra package (pip install {name}): {cause}") from err
+            raise
         loggers.append(logger)
     return loggers
 

@@ -16,6 +16,7 @@ Hydra entry point (``topomask.run``) reports them and lets the sweep go on.
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -53,6 +54,26 @@ from topomask.harness.resolvers import PROJECT_ROOT
 from topomask.io import write_json_atomic
 
 ATTEMPTS_FILE = "attempts.json"
+PREPARE_WAIT_S = 6 * 3600
+
+
+def global_rank() -> int:
+    """This process's rank in a multi-process (DDP) job: ``RANK``, else ``SLURM_PROCID`` when SLURM runs
+    several tasks, else 0. Only rank 0 prepares data, evaluates and writes records."""
+    if "RANK" in os.environ:
+        return int(os.environ["RANK"])
+    if int(os.environ.get("SLURM_NTASKS", "1")) > 1 and "SLURM_PROCID" in os.environ:
+        return int(os.environ["SLURM_PROCID"])
+    return 0
+
+
+def _wait_for_record(job_dir: Path, timeout_s: float = PREPARE_WAIT_S) -> None:
+    """Block until rank 0 has written ``job_dir``'s record (the data other ranks train on)."""
+    deadline = time.monotonic() + timeout_s
+    while read_record(job_dir) is None:
+        if (job_dir / "failed.json").is_file() or time.monotonic() > deadline:
+            raise RuntimeError(f"{job_dir}: rank 0 did not finish preparing the data")
+        time.sleep(5)
 
 
 @dataclass(frozen=True)
@@ -61,7 +82,7 @@ class TaskResult:
 
     action: str
     record_path: Path
-    record: RunRecord
+    record: RunRecord | None
     trained_dir: Path | None = None
 
 
@@ -121,8 +142,11 @@ def prepare(cfg: DictConfig, overrides: list[str] | None = None) -> TaskResult:
 
 
 def _next_attempt(job_dir: Path, resumed_from: int | None) -> int:
+    """Append this attempt to ``attempts.json`` (rank 0 only); returns its 1-based number."""
     path = job_dir / ATTEMPTS_FILE
     attempts = OmegaConf.to_container(OmegaConf.load(path)) if path.is_file() else []
+    if global_rank() != 0:
+        return len(attempts) + 1  # type: ignore[arg-type]
     attempts.append({"started_at": time.time(), "resumed_from_step": resumed_from})  # type: ignore[union-attr]
     write_json_atomic(path, attempts)
     return len(attempts)  # type: ignore[arg-type]
@@ -163,7 +187,11 @@ def train(cfg: DictConfig, overrides: list[str] | None = None) -> TaskResult:
     Returns the evaluation of the run under ``cfg``'s eval settings (its record holds the metrics);
     ``trained_dir`` is the training run's folder.
     """
-    prepare(cfg, overrides)
+    rank = global_rank()
+    if rank == 0:
+        prepare(cfg, overrides)
+    else:
+        _wait_for_record(prepare_dir(cfg))
     job = train_dir(cfg)
     key = job.name
     status = job_status(job, key)
@@ -174,11 +202,14 @@ def train(cfg: DictConfig, overrides: list[str] | None = None) -> TaskResult:
     def work() -> TaskResult:
         start = time.perf_counter()
         module, datamodule, facts = fit(cfg, job)
+        if rank != 0:
+            return TaskResult("trained (rank > 0: no record)", job, None, job)
         raw_key = data_key(cfg)
         raw, batches = raw_cache.load_or_compute(
             raw_cache.cache_path(job, raw_key), lambda: predict_raw(cfg, module, datamodule)
         )
         evaluation = _evaluate_raw(cfg, job, raw, batches, overrides, time.perf_counter() - start - facts["fit_s"])
+        assert evaluation.record is not None
         record = _record(
             cfg,
             "train",
@@ -199,6 +230,8 @@ def train(cfg: DictConfig, overrides: list[str] | None = None) -> TaskResult:
         write_record(job, record)
         return TaskResult("trained", evaluation.record_path, evaluation.record, job)
 
+    if rank != 0:
+        return work()
     return _guarded(job, f"train {key}", work)
 
 
