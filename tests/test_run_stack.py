@@ -55,9 +55,11 @@ def test_tiny_run_on_the_real_stack(tmp_path: Path, monkeypatch: pytest.MonkeyPa
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("TOPOMASK_RUNS", str(runs))
     monkeypatch.setenv("TOPOMASK_CACHE", str(tmp_path / "cache"))
-    paths = report.build_table("threshold", ARGS, tmp_path / "reports", allow_partial=True)
+    paths = report.build_table("threshold", ARGS, tmp_path / "reports", allow_partial=True, figures=1)
     md = paths["md"].read_text()
     assert "| 0.5 |" in md and "| 0.9 |" in md and "| 0.01 | -- |" in md
+    linked = [line[line.index("(") + 1 : -1] for line in md.splitlines() if line.startswith("![")]
+    assert len(linked) == 2 and all((tmp_path / "reports" / link).is_file() for link in linked)
 
     pictures = _run("topomask.viz", [str(train_record.parent), "--output-type", "fusion", "--out", "figs"], tmp_path)
     written = [tmp_path / line for line in pictures.stdout.split() if line.endswith(".png")]

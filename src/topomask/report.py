@@ -19,7 +19,7 @@ from pathlib import Path
 
 from topomask.harness.jobs import JobState
 from topomask.harness.render import bar_chart, to_csv, to_latex, to_markdown
-from topomask.harness.status import cell_status
+from topomask.harness.status import cell_record, cell_status
 from topomask.harness.sweeps import Cell, sweep_cells, sweep_file, varying_overrides
 from topomask.harness.tables import MissingCellsError, TableSpec, aggregate, collect, expected_values, pivot
 from topomask.harness.validate import ConfigError, group_options
@@ -45,8 +45,29 @@ def status_lines(cells: list[Cell]) -> list[str]:
     return lines
 
 
-def build_table(name: str, overrides: list[str], out_dir: Path, allow_partial: bool) -> dict[str, Path]:
-    """Write ``<out_dir>/<table>.{csv,tex,md,png}`` for sweep ``name``; returns the paths."""
+def _figures(spec: TableSpec, cells: list[Cell], out_dir: Path, count: int) -> list[Path]:
+    """BEV / camera pictures of the first ``count`` frames of the table's first trained run."""
+    from topomask.viz import render_run
+
+    for cell in cells:
+        record = cell_record(cell)
+        if record is None or record.kind != "eval" or not record.train_hash:
+            continue
+        trained = Path(record.extra.get("trained_dir", ""))
+        wanted = spec.where.get("output_type", "mask")
+        output_type = wanted if isinstance(wanted, str) else list(wanted)[-1]
+        return render_run(trained, list(range(count)), output_type, out_dir / "figures" / spec.name, [])
+    return []
+
+
+def build_table(
+    name: str, overrides: list[str], out_dir: Path, allow_partial: bool, figures: int = 0
+) -> dict[str, Path]:
+    """Write ``<out_dir>/<table>.{csv,tex,md,png}`` for sweep ``name``; returns the paths.
+
+    ``figures`` > 0 also draws that many frames of the table's first trained run
+    (``reports/figures/<table>/``) and links them from the Markdown.
+    """
     spec = _spec(name)
     cells = sweep_cells(name, overrides)
     tidy, missing = collect(spec, cells)
@@ -67,6 +88,16 @@ def build_table(name: str, overrides: list[str], out_dir: Path, allow_partial: b
         "md": write_bytes_atomic(stem.with_suffix(".md"), to_markdown(spec, mean, std).encode()),
     }
     paths["png"] = bar_chart(spec, mean, std, stem.with_suffix(".png"))
+    if figures:
+        try:
+            pictures = _figures(spec, cells, out_dir, figures)
+        except Exception as err:  # pictures need topomask's own stack (camera frames); tables do not
+            print(f"[topomask] {name}: no pictures ({type(err).__name__}: {err})", file=sys.stderr)
+            pictures = []
+        if pictures:
+            links = "\n".join(f"![{p.stem}]({p.relative_to(out_dir)})" for p in pictures)
+            md = paths["md"].read_text() + f"\n{links}\n"
+            write_bytes_atomic(paths["md"], md.encode())
     return paths
 
 
@@ -77,6 +108,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--status", action="store_true", help="list each cell as done / running / failed / missing")
     parser.add_argument("--allow-partial", action="store_true", help="render missing cells as '--'")
     parser.add_argument("--out", type=Path, default=Path("reports"), help="output folder (default: ./reports)")
+    parser.add_argument("--figures", type=int, default=2, help="frames to draw per table (0: none)")
     args = parser.parse_intermixed_args(argv)
     tables = [o.split("=", 1)[1] for o in args.overrides if o.startswith("sweeps=")]
     overrides = [o for o in args.overrides if not o.startswith("sweeps=")]
@@ -94,7 +126,7 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"== {name}: {done}/{len(cells)} done")
                 print("\n".join(lines))
                 continue
-            paths = build_table(name, overrides, args.out, args.allow_partial)
+            paths = build_table(name, overrides, args.out, args.allow_partial, args.figures)
             print(f"[topomask] {name}: " + " ".join(str(p) for p in paths.values()))
         except (MissingCellsError, ConfigError, ValueError) as err:
             print(f"[topomask] {name}: {err}", file=sys.stderr)
