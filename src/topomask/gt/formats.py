@@ -21,11 +21,15 @@ Formats follow OpenDriveLab/OpenLane-V2 (``data/README.md`` "Meta Data", ``prepr
   Points are rounded to 0.1 mm to keep files small.
 * **data_dict JSON** ``{"train": {segment_id: ["<timestamp>.json", ...]}, "val": {...}, "test": {...}}``.
 * **collection pickle**: ``{(part, segment_id, str(timestamp)): frame}``; ``preprocess.py`` keeps every
-  point for train and every 20th (201 -> 11) for val and test.
+  point for train and every 20th (201 -> 11) for val and test. Written *portably*: numeric arrays are
+  pickled as ``numpy.array(numpy.ndarray(shape, dtype_str, bytes))``, names that exist in NumPy 1.x and
+  2.x alike, so the official devkit (which pins ``numpy<1.24``) loads them. A plain NumPy 2 pickle
+  refers to ``numpy._core`` and does not load under NumPy 1.23.
 """
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import pickle
@@ -35,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from topomask.io import write_json_atomic, write_pickle_atomic
+from topomask.io import write_atomic, write_json_atomic
 
 FRAME_VERSION = "topomask-gt-1"
 PARTS = ("train", "val", "test")
@@ -185,9 +189,41 @@ def collect(
     return out
 
 
+class _ArrayBytes:
+    """An array to be pickled as ``numpy.ndarray(shape, dtype_str, bytes)`` (read-only when loaded)."""
+
+    __slots__ = ("array",)
+
+    def __init__(self, array: np.ndarray) -> None:
+        self.array = array
+
+
+class PortablePickler(pickle.Pickler):
+    """Pickles numeric NumPy arrays through names common to NumPy 1.x and 2.x (see the module docstring).
+
+    An array becomes ``numpy.array(<read-only ndarray over its bytes>)``, so loading gives an ordinary
+    writable array of the same dtype and shape. Other objects pickle as usual (protocol 4).
+    """
+
+    def reducer_override(self, obj: Any) -> Any:
+        if type(obj) is np.ndarray and obj.dtype.kind in "biufc":
+            return np.array, (_ArrayBytes(np.ascontiguousarray(obj)),)
+        if type(obj) is _ArrayBytes:
+            a = obj.array
+            return np.ndarray, (a.shape, a.dtype.str, a.tobytes())
+        return NotImplemented
+
+
+def dumps_portable(obj: Any) -> bytes:
+    """``pickle.dumps`` with :class:`PortablePickler` (protocol 4)."""
+    buffer = io.BytesIO()
+    PortablePickler(buffer, protocol=4).dump(obj)
+    return buffer.getvalue()
+
+
 def write_collection(path: str | os.PathLike[str], collection: Mapping[FrameKey, Any]) -> Path:
-    """Pickle a collection atomically."""
-    return write_pickle_atomic(path, dict(collection))
+    """Pickle a collection atomically and portably (loads under the devkit's NumPy 1.23 and under NumPy 2)."""
+    return write_atomic(path, lambda fh: PortablePickler(fh, protocol=4).dump(dict(collection)))
 
 
 def read_collection(path: str | os.PathLike[str]) -> dict[FrameKey, dict[str, Any]]:
