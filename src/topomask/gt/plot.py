@@ -21,10 +21,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from topomask.av2 import find_logs, read_map, read_poses
+from topomask.av2 import SensorLog, find_logs
 from topomask.gt.annotate import LogAnnotator
 from topomask.gt.formats import read_data_dict
-from topomask.gt.keyframes import match_segments
+from topomask.gt.keyframes import log_segments
 from topomask.gt.ranges import RANGES, RangeBox
 from topomask.gt.splits import LogSummary
 from topomask.gt.zones import ZoneSet, read_zone_file
@@ -105,21 +105,22 @@ def main(argv: list[str] | None = None) -> None:
         return
     parser = argparse.ArgumentParser(description="plot one keyframe's ground truth at r50 and r100")
     parser.add_argument("--logs", required=True)
-    parser.add_argument("--openlane-dict", required=True)
+    parser.add_argument("--openlane-dict", default=None, help="OpenLane-V2 data_dict (else 2 Hz keyframes)")
     parser.add_argument("--log", required=True, help="log id")
     parser.add_argument("--frame", type=int, default=0, help="keyframe index in the segment")
     parser.add_argument("--out", required=True)
     args = parser.parse_args(argv)
     log_dir = next(p for p in find_logs(args.logs) if p.name == args.log)
-    amap, poses = read_map(log_dir), read_poses(log_dir)
-    segment = match_segments(poses.timestamps_ns, read_data_dict(args.openlane_dict))[0]
+    log = SensorLog(log_dir)
+    amap, poses = log.map, log.poses
+    segment = log_segments(log, read_data_dict(args.openlane_dict) if args.openlane_dict else None)[0]
     ts = segment.timestamps_ns[args.frame]
     fig, axes = plt.subplots(1, 2, figsize=(11, 10), gridspec_kw={"width_ratios": [1, 2]})
     for ax, name in zip(axes, ("r50", "r100")):
         ann = LogAnnotator(amap, RANGES[name]).annotate(poses.at(ts))
         title = (f"{name}: {len(ann['lane_centerline'])} centerlines, {int(ann['topology_lclc'].sum())} edges, "
                  f"{len(ann['lane_divider'])} dividers\nlog {args.log[:8]} ({amap.city_name}), segment "
-                 f"{segment.segment_id}, t={ts}")
+                 f"{segment.segment_id[:8]}, t={ts}")
         plot_annotation(ax, ann, RANGES[name], title)
     fig.tight_layout()
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
