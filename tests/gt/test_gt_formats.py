@@ -104,9 +104,14 @@ def test_collect_subsamples_eval_parts_and_keys_by_strings(tmp_path: Path) -> No
     np.testing.assert_array_equal(val["lane_centerline"][1]["points"],
                                   frames[1][1]["annotation"]["lane_centerline"][1]["points"][::20])
     assert frames[1][1]["annotation"]["lane_centerline"][0]["points"].shape == (201, 3)  # input untouched
+    for frame in coll.values():
+        frame["meta_data"] = {"source": "argoverse2", "source_id": "7fab2350-7eaf-3b7e-a39d-6937a4c1bede"}
     path = write_collection(tmp_path / "c.pkl", coll)
-    back = read_collection(path)
+    back = read_collection(path, cities={"7fab2350-7eaf-3b7e-a39d-6937a4c1bede": "PIT"})
     assert back.keys() == coll.keys()
+    assert {f["meta_data"]["city"] for f in back.values()} == {"PIT"}
+    assert b"numpy._core" not in path.read_bytes()  # loadable under the devkit's NumPy 1.23
+    assert back[("val", "10000", "12")]["annotation"]["lane_centerline"][0]["points"].flags.writeable
     (tmp_path / "x.pkl").write_bytes(pickle.dumps({"a": 1}))
     with pytest.raises(OpenLaneFormatError, match="keyed by"):
         read_collection(tmp_path / "x.pkl")

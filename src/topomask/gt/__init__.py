@@ -23,7 +23,18 @@ from topomask.gt.formats import (
     write_info_json,
 )
 from topomask.gt.ranges import RANGES, RangeBox, get_range
-from topomask.gt.splits import SPLIT_NAMES, LogSummary, Split, overlap_statistic
+from topomask.gt.splits import (
+    SPLIT_NAMES,
+    LogSummary,
+    Split,
+    overlap_statistic,
+    read_lilja_lists,
+    split_far,
+    split_from_data_dict,
+    split_from_log_lists,
+    split_near,
+    split_original,
+)
 from topomask.gt.zones import ZoneSet, read_zone_file
 
 __all__ = [
@@ -47,9 +58,15 @@ __all__ = [
     "read_collection",
     "read_data_dict",
     "read_info_json",
+    "read_lilja_lists",
     "read_openlane_release",
     "read_zone_file",
     "resolve_logs_root",
+    "split_far",
+    "split_from_data_dict",
+    "split_from_log_lists",
+    "split_near",
+    "split_original",
     "validate_collection",
     "write_collection",
     "write_data_dict",

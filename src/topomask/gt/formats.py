@@ -226,13 +226,24 @@ def write_collection(path: str | os.PathLike[str], collection: Mapping[FrameKey,
     return write_atomic(path, lambda fh: PortablePickler(fh, protocol=4).dump(dict(collection)))
 
 
-def read_collection(path: str | os.PathLike[str]) -> dict[FrameKey, dict[str, Any]]:
-    """Load a collected pickle (ours or the official release) and check its keys."""
+def read_collection(path: str | os.PathLike[str], cities: Mapping[str, str] | None = None
+                    ) -> dict[FrameKey, dict[str, Any]]:
+    """Load a collected pickle (ours or the official release) and check its keys.
+
+    Args:
+        path: the pickle.
+        cities: AV2 log id -> city code; fills ``meta_data.city`` where a frame lacks it (official
+            frames do), ``"UNKNOWN"`` for logs not in it. ``None`` leaves frames as stored.
+    """
     path = Path(path)
     with path.open("rb") as fh:
         obj = pickle.load(fh)
     if not isinstance(obj, dict) or not all(isinstance(k, tuple) and len(k) == 3 for k in obj):
         raise OpenLaneFormatError(f"{path}: expected a dict keyed by (split, segment_id, timestamp) tuples")
+    if cities is not None:
+        for frame in obj.values():
+            meta = frame.setdefault("meta_data", {})
+            meta.setdefault("city", cities.get(meta.get("source_id", ""), "UNKNOWN"))
     return obj
 
 
