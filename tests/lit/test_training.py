@@ -44,18 +44,18 @@ def fitted(tmp_path_factory):
     trainer.fit(module, datamodule=dm)
     ckpt = root / "last.ckpt"
     trainer.save_checkpoint(ckpt)
-    return module, history, ckpt
+    return module, history, ckpt, dm
 
 
 def test_loss_is_finite_and_decreasing_over_twenty_steps(fitted) -> None:
-    _, history, _ = fitted
+    _, history, _, _ = fitted
     losses = torch.tensor(history.losses)
     assert len(losses) == STEPS and torch.isfinite(losses).all()
     assert losses[-5:].mean() < 0.7 * losses[:5].mean()
 
 
 def test_learning_rates_follow_warmup_and_encoder_multiplier(fitted) -> None:
-    module, history, _ = fitted
+    module, history, _, _ = fitted
     settings = module.optim
     decoder_lr, encoder_lr = history.lrs[0]
     assert decoder_lr == pytest.approx(settings.lr * lr_factor(0, STEPS, settings))
@@ -73,7 +73,7 @@ def test_lr_factor_shape() -> None:
 
 
 def test_checkpoint_restores_weights_exactly(fitted) -> None:
-    module, _, ckpt = fitted
+    module, _, ckpt, _ = fitted
     state = torch.load(ckpt, map_location="cpu", weights_only=True)  # plain tensors and values only
     assert "state_dict" in state
     fresh = module_from_config(tiny_config("bda", "ml1m", cameras=2))
@@ -84,13 +84,13 @@ def test_checkpoint_restores_weights_exactly(fitted) -> None:
 
 
 def test_checkpoint_of_other_switches_is_a_clear_error(fitted) -> None:
-    _, _, ckpt = fitted
+    _, _, ckpt, _ = fitted
     with pytest.raises(CheckpointError, match="does not fit this model"):
         restore_weights(module_from_config(tiny_config("ma", "mm", bezier=False, cameras=2)), ckpt)
 
 
 def test_corrupt_truncated_and_missing_checkpoints_are_clear_errors(fitted, tmp_path) -> None:
-    _, _, ckpt = fitted
+    _, _, ckpt, _ = fitted
     data = ckpt.read_bytes()
     truncated = tmp_path / "truncated.ckpt"
     truncated.write_bytes(data[: len(data) // 2])
@@ -105,3 +105,17 @@ def test_corrupt_truncated_and_missing_checkpoints_are_clear_errors(fitted, tmp_
     torch.save({"weights": torch.zeros(2)}, plain)
     with pytest.raises(CheckpointError, match="'state_dict'"):
         load_checkpoint(plain)
+
+
+def test_predict_returns_raw_outputs_per_frame(fitted) -> None:
+    from topomask.harness.raw_cache import merge_batches
+
+    module, _, _, dm = fitted
+    trainer = pl.Trainer(accelerator="cpu", logger=False, enable_progress_bar=False, enable_model_summary=False)
+    raw = merge_batches(trainer.predict(module, datamodule=dm))
+    assert sorted(raw) == sorted(dm.datasets["val"].keys)
+    frame = next(iter(raw.values()))
+    q = module.decoder.decoder.query_feat.num_embeddings
+    assert frame["masks"].shape == (q, TINY_GRID.height, TINY_GRID.width)
+    assert frame["beziers"].shape == (q, 4, 3) and frame["topology"].shape == (q, q)
+    assert ((frame["masks"] >= 0) & (frame["masks"] <= 1)).all()
