@@ -77,3 +77,15 @@ def test_cameras_follow_encoder_order(tmp_path) -> None:
     ds = OpenLaneV2Dataset(frames, tmp_path, TINY_GRID, IMAGE_PREPROCESS["tiny"], cameras=RING_CAMERAS[::-1])
     fwd = OpenLaneV2Dataset(frames, tmp_path, TINY_GRID, IMAGE_PREPROCESS["tiny"])
     torch.testing.assert_close(ds[0]["cam_to_ego"], fwd[0]["cam_to_ego"].flip(0))
+
+
+def test_worker_loading_is_reproducible_with_augmentation(tmp_path) -> None:
+    frames = write_frames(tmp_path, 2, lidar=False)
+
+    def epoch(workers: int) -> list[torch.Tensor]:
+        dm = datamodule(tmp_path, frames, batch_size=1, num_workers=workers, seed=7,
+                        augment=PhotometricAugment(brightness=0.4, saturation=0.4))
+        return [b["images"] for b in dm.train_dataloader()]
+
+    first, second = epoch(2), epoch(2)
+    assert len(first) == 2 and all(torch.equal(a, b) for a, b in zip(first, second))
