@@ -32,6 +32,17 @@ def test_threshold_sweep_re_decodes_cached_raw_outputs(tmp_path: Path) -> None:
     rerun = run_cli(sweep, tmp_path, env=env)
     assert rerun.stdout.count("SKIP evaluation") == 5
 
+    # Without the cache, eval restores the trained weights and runs the network exactly once more.
+    (cache,) = (tmp_path / "runs").glob("train/*/raw_outputs/*.pkl")
+    cache.unlink()
+    run_cli(["task=eval", "decode.tau=0.4", *TOY], tmp_path, env=env)
+    assert len(counter.read_text().splitlines()) == 2 * len(first_pass)
+    (fresh,) = [json.loads(p.read_text()) for p in (tmp_path / "runs").glob("train/*/eval/*/final_metrics.json")
+                if json.loads(p.read_text())["config"]["decode"]["tau"] == 0.4]
+    assert fresh["network_batches"] == 4
+    same_tau = next(r for r in evals if r["config"]["decode"]["tau"] == 0.5)["metrics"]["bezier"]
+    assert fresh["metrics"]["bezier"] == same_tau  # restored weights reproduce the trained model's outputs
+
 
 def test_eval_without_a_trained_run_fails_clearly(tmp_path: Path) -> None:
     proc = run_cli(["task=eval", *TOY], tmp_path, check=False)

@@ -97,7 +97,7 @@ def build_trainer(cfg: DictConfig, job_dir: Path, attempt: int, run_name: str) -
 
 def checkpoint_step(path: Path) -> int:
     """Global optimisation step stored in a Lightning checkpoint."""
-    state = torch.load(path, map_location="cpu", weights_only=False)
+    state = torch.load(path, map_location="cpu", weights_only=True)
     if "global_step" not in state:
         raise ValueError(f"{path}: not a Lightning checkpoint (no 'global_step'); delete it to restart the run")
     return int(state["global_step"])
