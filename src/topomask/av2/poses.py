@@ -36,9 +36,9 @@ class PoseTable:
     def nearest_index(self, timestamps_ns: np.ndarray | int) -> np.ndarray:
         """Index of the pose nearest in time to each query (vectorised; ties go to the earlier pose)."""
         query = np.asarray(timestamps_ns, dtype=np.int64)
-        right = np.clip(np.searchsorted(self.timestamps_ns, query), 1, len(self) - 1) if len(self) > 1 else None
-        if right is None:
+        if len(self) == 1:
             return np.zeros(query.shape, dtype=np.int64)
+        right = np.clip(np.searchsorted(self.timestamps_ns, query), 1, len(self) - 1)
         left = right - 1
         pick_right = np.abs(self.timestamps_ns[right] - query) < np.abs(query - self.timestamps_ns[left])
         return np.where(pick_right, right, left)

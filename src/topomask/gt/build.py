@@ -272,11 +272,11 @@ def build_dataset(
                    "lane_types": list(lane_types) if lane_types else None, "record_parts": openlane_dict is not None,
                    "keyframes": _digest(keyframe_dict) if keyframe_dict else None, "data_root": str(data_root),
                    "info_json": info_json}
+    done = {d.name for d in log_dirs if _is_done(out_dir, d.name, fingerprint)}
     jobs = [LogJob(d, out_dir, data_root, range_name, source, lane_types, openlane_dict is not None, info_json,
-                   fingerprint)
-            for d in log_dirs if not _is_done(out_dir, d.name, fingerprint)]
-    summaries = {d.name: LogSummary.from_json(json.loads((out_dir / "logs" / d.name / "log.json").read_text()))
-                 for d in log_dirs if _is_done(out_dir, d.name, fingerprint)}
+                   fingerprint) for d in log_dirs if d.name not in done]
+    summaries = {name: LogSummary.from_json(json.loads((out_dir / "logs" / name / "log.json").read_text()))
+                 for name in sorted(done)}
     failures: dict[str, str] = {}
     bar = tqdm(total=len(log_dirs), initial=len(summaries), desc=f"ground truth {range_name}", unit="log",
                disable=not progress, file=sys.stderr)

@@ -20,12 +20,12 @@ def _relative(path: Path, data_root: Path) -> str:
 
 
 def _nearest(stamps: np.ndarray, t: int) -> int | None:
+    """The element of sorted ``stamps`` nearest to ``t`` (ties: the earlier), ``None`` if empty."""
     if len(stamps) == 0:
         return None
-    i = int(np.clip(np.searchsorted(stamps, t), 1, len(stamps) - 1)) if len(stamps) > 1 else 0
-    if len(stamps) > 1 and abs(int(stamps[i - 1]) - t) <= abs(int(stamps[i]) - t):
-        i -= 1
-    return int(stamps[i])
+    i = int(np.searchsorted(stamps, t))
+    candidates = [int(stamps[k]) for k in (i - 1, i) if 0 <= k < len(stamps)]
+    return min(candidates, key=lambda s: (abs(s - t), s))
 
 
 class FrameFactory:
