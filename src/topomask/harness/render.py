@@ -229,16 +229,18 @@ def bar_chart(spec: TableSpec, mean: pd.DataFrame, std: pd.DataFrame, path: Path
     rows = _row_labels(spec, mean.index, latex=False)
     width = 0.8 / max(len(rows), 1)
     x = np.arange(len(columns))
-    fig, ax = plt.subplots(figsize=(max(4.0, 1.1 * len(columns) + 2), 3.2))
+    rotate = len(columns) > 5 or max(len(c) for c in columns) > 12
+    label_room = 0.07 * max(len(c) for c in columns) if rotate else 0.3
+    fig, ax = plt.subplots(figsize=(max(4.0, 1.1 * len(columns) + 2), 3.0 + label_room))
     for i, label in enumerate(rows):
         values = mean.iloc[i].to_numpy(dtype=float)
         errors = np.nan_to_num(std.iloc[i].to_numpy(dtype=float))
-        ax.bar(x + (i - (len(rows) - 1) / 2) * width, np.nan_to_num(values), width, yerr=errors, label=label,
-               capsize=2)
-    ax.set_xticks(x, columns, rotation=30 if len(columns) > 5 else 0, ha="right" if len(columns) > 5 else "center")
+        ax.bar(x + (i - (len(rows) - 1) / 2) * width, np.nan_to_num(values), width,
+               yerr=errors if errors.any() else None, label=label, capsize=2)
+    ax.set_xticks(x, columns, rotation=30 if rotate else 0, ha="right" if rotate else "center")
     ax.set_ylabel("score (x100)")
     ax.set_title(spec.caption, fontsize=9)
-    ax.legend(fontsize=7, ncols=min(len(rows), 4))
+    ax.legend(fontsize=7, ncols=min(len(rows), 4), loc="lower left", bbox_to_anchor=(0.0, 1.08), frameon=False)
     ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
