@@ -96,6 +96,17 @@ def test_unknown_split_and_range_list_the_valid_ones(two_logs: Path, tmp_path: P
     assert not (tmp_path / "o").exists()  # rejected before any work
 
 
+def test_a_folder_without_logs_is_a_clear_error(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    (tmp_path / "empty").mkdir()
+    assert main(["--logs", str(tmp_path / "empty"), "--out", str(tmp_path / "o")]) == 2
+    assert "no AV2 logs found" in capsys.readouterr().err
+    world = tmp_path / "world"
+    (world / "logs").mkdir(parents=True)
+    (world / "world.json").write_text("{}")
+    with pytest.raises(FileNotFoundError, match="no COMPLETE marker"):
+        build_dataset(world, tmp_path / "o", progress=False)
+
+
 def test_near_without_zones_is_a_clear_error(two_logs: Path, tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="split 'near' needs zones"):
         build_dataset(two_logs, tmp_path / "o", split="near", workers=1, progress=False)

@@ -262,6 +262,9 @@ def build_dataset(
     released = read_data_dict(split_json) if split_json is not None else None
     keyframe_dict = read_data_dict(openlane_dict) if openlane_dict is not None else released
     log_dirs = find_logs(logs_dir)
+    if not log_dirs:
+        raise FileNotFoundError(f"{logs_dir}: no AV2 logs found (expected folders with city_SE3_egovehicle.feather "
+                                "or map/)")
     names = [p.name for p in log_dirs]
     if len(set(names)) != len(names):
         dup = sorted({n for n in names if names.count(n) > 1})
