@@ -7,10 +7,12 @@ import pickle
 
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
 from topomask.av2 import find_logs, read_map, read_poses
 from topomask.gt import get_range, read_collection, read_data_dict, validate_collection
 from topomask.gt.annotate import LogAnnotator
+from topomask.gt.dividers import DEDUP_THRESHOLD_M, _candidates, build_dividers
 
 from .conftest import SEGMENT_OF_LOG
 
@@ -143,3 +145,20 @@ def test_frames_pickles_reload_identically(real_gt) -> None:
         with (result.out_dir / "logs" / log_id / "frames.pkl").open("rb") as fh:
             again = pickle.load(fh)
         assert len(again) == len(log_frames)
+
+
+def test_divider_deduplication_on_real_maps(shared_data) -> None:
+    """No shared copy survives (no sample within 0.3 m of another divider) and every painted boundary is
+    still covered (>= 99.5 % of candidate samples within the 0.5 m threshold of a kept divider)."""
+    for log_dir in find_logs(shared_data[0]):
+        amap = read_map(log_dir)
+        dividers = build_dividers(amap)
+        pts = np.concatenate([d.points[:, :2] for d in dividers])
+        owner = np.repeat(np.arange(len(dividers)), [len(d.points) for d in dividers])
+        tree = cKDTree(pts)
+        pairs = tree.query_pairs(0.3, output_type="ndarray")
+        assert not np.any(owner[pairs[:, 0]] != owner[pairs[:, 1]]), log_dir.name
+        candidates = np.concatenate([c[0][:, :2] for c in _candidates(amap)])
+        dist, _ = tree.query(candidates)
+        assert np.mean(dist < DEDUP_THRESHOLD_M) >= 0.995, log_dir.name
+        assert len(dividers) < len(_candidates(amap)) / 2  # AV2 stores most painted lines twice or in pieces
