@@ -58,3 +58,18 @@ def test_smoke_every_sweep_produces_its_table(toy_runs: Path, tmp_path: Path) ->
         for kind in ("csv", "tex", "md", "png"):
             assert paths[kind].is_file() and paths[kind].stat().st_size > 0, (name, kind)
         assert "\\toprule" in paths["tex"].read_text()
+
+
+def test_a_table_is_one_run_command_and_one_report_command(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    from conftest import run_cli, toy_env
+
+    proc = run_cli(["sweeps=near_split_comparison", *TOY], tmp_path)  # no -m: the sweep file sets MULTIRUN
+    assert "sweep summary: 1 done" in proc.stdout
+    report_cmd = [sys.executable, "-m", "topomask.report", "sweeps=near_split_comparison", *TOY, "--figures", "0"]
+    done = subprocess.run(report_cmd, cwd=tmp_path, env=toy_env(tmp_path), capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    md = (tmp_path / "reports" / "near_split_comparison.md").read_text()
+    assert "TopoMaskV3 (M) (ours)" in md and "TopoNet †" in md
