@@ -169,6 +169,8 @@ def test_no_object_queries_are_skipped() -> None:
     part, part_valid = decode_masks(prob, mixed, offsets, heights, GRID)
     assert part_valid.tolist() == [True, False, True, True]
     np.testing.assert_array_equal(part[[0, 2, 3]], full[[0, 2, 3]])
+    empty, empty_valid = decode_masks(prob[:0], labels[:0], offsets[:0], heights[:0], GRID)
+    assert empty.shape == (0, 11, 3) and empty_valid.shape == (0,)
 
 
 def test_bad_input_gives_clear_errors() -> None:
