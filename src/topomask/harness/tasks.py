@@ -16,6 +16,7 @@ Hydra entry point (``topomask.run``) reports them and lets the sweep go on.
 
 from __future__ import annotations
 
+import json
 import os
 import time
 from dataclasses import dataclass
@@ -144,12 +145,12 @@ def prepare(cfg: DictConfig, overrides: list[str] | None = None) -> TaskResult:
 def _next_attempt(job_dir: Path, resumed_from: int | None) -> int:
     """Append this attempt to ``attempts.json`` (rank 0 only); returns its 1-based number."""
     path = job_dir / ATTEMPTS_FILE
-    attempts = OmegaConf.to_container(OmegaConf.load(path)) if path.is_file() else []
+    attempts: list[dict[str, Any]] = json.loads(path.read_text()) if path.is_file() else []
     if global_rank() != 0:
-        return len(attempts) + 1  # type: ignore[arg-type]
-    attempts.append({"started_at": time.time(), "resumed_from_step": resumed_from})  # type: ignore[union-attr]
+        return len(attempts) + 1
+    attempts.append({"started_at": time.time(), "resumed_from_step": resumed_from})
     write_json_atomic(path, attempts)
-    return len(attempts)  # type: ignore[arg-type]
+    return len(attempts)
 
 
 def fit(cfg: DictConfig, job_dir: Path) -> tuple[pl.LightningModule, pl.LightningDataModule, dict[str, Any]]:
