@@ -8,16 +8,17 @@ Per sample (batch 1, 7 ring cameras), at the ``tiny`` and ``paper`` encoder size
   every frame of a log after the first);
 * ``csr+build``: table built on every call (a cache miss: first frame of a rig, or per-frame augmentation),
 
-forward only and forward + backward (the minimum over ``--repeats`` runs after a warm-up: the least
-disturbed by other processes on a shared machine), and prints the speed-up over ``naive`` and the peak memory of one
-forward + backward (CPU: growth of the process's max RSS, each method in a fresh subprocess; CUDA:
-``torch.cuda.max_memory_allocated``). The rig is the real AV2 calibration of log 7fab2350 when
-``../shared/data/av2-api-testdata`` is present, else a generic 7-camera ring.
+forward only and forward + backward (wall clock, and process CPU time of forward + backward, which other
+processes on a shared machine disturb less; each the minimum over ``--repeats`` runs after a warm-up), and
+prints the speed-up over ``naive`` and the peak memory of one forward + backward (CPU: growth of the
+process's max RSS, each method in a fresh subprocess; CUDA: ``torch.cuda.max_memory_allocated``).
+The rig is the real AV2 calibration of log 7fab2350 when ``../shared/data/av2-api-testdata`` is present,
+else a generic 7-camera ring.
 
 Usage::
 
     .venv/bin/python benchmarks/bev_speed.py                      # CPU, both sizes
-    .venv/bin/python benchmarks/bev_speed.py --device cuda --amp  # GPU, bf16 autocast around the lift outputs
+    .venv/bin/python benchmarks/bev_speed.py --device cuda --amp  # GPU, bf16 lift outputs (pooled in float32)
 """
 
 from __future__ import annotations
@@ -120,7 +121,7 @@ def sync(device: torch.device) -> None:
 def time_method(method: str, p: dict, device: torch.device, amp: bool, repeats: int) -> dict:
     run = runner(method, p, amp)
     table = build_pooling_table(p["K"], p["E"], p["image_hw"], p["feature_hw"], p["depths"], p["grid"])
-    times = {"forward": [], "forward_backward": []}
+    times: dict[str, list[float]] = {"forward": [], "forward_backward": [], "cpu_forward_backward": []}
     for _ in range(repeats + 1):  # first round is warm-up
         depth = p["depth"].clone().requires_grad_(True)
         feat = p["feat"].clone().requires_grad_(True)
@@ -129,12 +130,13 @@ def time_method(method: str, p: dict, device: torch.device, amp: bool, repeats: 
         with torch.no_grad():
             run(depth, feat)
         sync(device)
-        mid = time.perf_counter()
+        mid, cpu_mid = time.perf_counter(), time.process_time()
         run(depth, feat).float().sum().backward()
         sync(device)
-        end = time.perf_counter()
+        end, cpu_end = time.perf_counter(), time.process_time()
         times["forward"].append(mid - start)
         times["forward_backward"].append(end - mid)
+        times["cpu_forward_backward"].append(cpu_end - cpu_mid)
     result = {k: min(v[1:]) for k, v in times.items()}
     result.update(samples=table.num_samples, table_mb=table.nbytes() / 2**20)
     return result
@@ -200,13 +202,15 @@ def main() -> None:
         grid = p["grid"]
         print(f"\n## {size}: grid {grid.height}x{grid.width}x{grid.z_bins}, images {p['image_hw'][1]}x"
               f"{p['image_hw'][0]}, lift {h}x{w} x D={d}, C={p['feat'].shape[2]}; rig: {p['source']}")
-        print(f"{'method':<11} {'fwd ms':>9} {'fwd+bwd ms':>11} {'x fwd':>7} {'x fwd+bwd':>10} {'peak MiB':>9}")
+        print(f"{'method':<11} {'fwd ms':>9} {'fwd+bwd ms':>11} {'x fwd':>7} {'x fwd+bwd':>10} "
+              f"{'cpu fwd+bwd ms':>15} {'x cpu':>6} {'peak MiB':>9}")
         rows = {m: {**spawn(size, m, "time", args), **spawn(size, m, "memory", args)} for m in METHODS}
         base = rows["naive"]
         for method, r in rows.items():
             print(f"{method:<11} {1e3 * r['forward']:>9.1f} {1e3 * r['forward_backward']:>11.1f} "
                   f"{base['forward'] / r['forward']:>7.1f} {base['forward_backward'] / r['forward_backward']:>10.1f} "
-                  f"{r['peak_mb']:>9.0f}")
+                  f"{1e3 * r['cpu_forward_backward']:>15.1f} "
+                  f"{base['cpu_forward_backward'] / r['cpu_forward_backward']:>6.1f} {r['peak_mb']:>9.0f}")
         print(f"(table: {base['samples']} in-grid lift samples, {base['table_mb']:.1f} MiB cached per rig)")
 
 
