@@ -107,9 +107,16 @@ def test_a_folder_without_logs_is_a_clear_error(tmp_path: Path, capsys: pytest.C
         build_dataset(world, tmp_path / "o", progress=False)
 
 
-def test_near_without_zones_is_a_clear_error(two_logs: Path, tmp_path: Path) -> None:
+def test_splits_without_their_inputs_fail_before_any_work(two_logs: Path, tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="split 'near' needs zones"):
         build_dataset(two_logs, tmp_path / "o", split="near", workers=1, progress=False)
+    zones = tmp_path / "zones.json"
+    zones.write_text(json.dumps({"zones": {}, "far_folds": {"farA": {"train": ["PIT"], "val": ["MIA"]}}}))
+    with pytest.raises(ValueError, match="far_folds has no 'farB'; defined folds: farA"):
+        build_dataset(two_logs, tmp_path / "o", split="farB", zones=zones, workers=1, progress=False)
+    with pytest.raises(FileNotFoundError, match=r"Lilja et al\. list for near/train not found"):
+        build_dataset(two_logs, tmp_path / "o", split="near", lilja=tmp_path, workers=1, progress=False)
+    assert not (tmp_path / "o").exists()
 
 
 def test_command_runs_in_parallel_processes_like_in_process(two_logs: Path, tmp_path: Path, shared_data) -> None:

@@ -189,21 +189,35 @@ def resolve_logs_root(logs: str | os.PathLike[str]) -> tuple[Path, str, ZoneSet 
     return root, "argoverse2", None
 
 
+def check_split_inputs(name: str, *, zones: ZoneSet | None = None, lilja: str | os.PathLike[str] | None = None,
+                       split_json: DataDict | None = None) -> None:
+    """Fail fast, before any log is processed, if split ``name`` cannot be made from these inputs."""
+    if split_json is not None:
+        return
+    if name not in SPLIT_NAMES:
+        raise ValueError(f"unknown split {name!r}; valid splits: {', '.join(SPLIT_NAMES)} (or pass a split JSON)")
+    if name == "original":
+        return
+    if lilja is not None:
+        read_lilja_lists(lilja, name)
+    elif name == "near" and zones is None:
+        raise ValueError("split 'near' needs zones: a synthetic world, --zones FILE or --lilja DIR")
+    elif name != "near" and zones is not None and name not in zones.far_folds:
+        raise ValueError(f"{zones.source}: far_folds has no {name!r}; defined folds: {', '.join(zones.far_folds)}")
+
+
 def make_split(name: str, logs: list[LogSummary], *, zones: ZoneSet | None = None,
                lilja: str | os.PathLike[str] | None = None, split_json: DataDict | None = None,
                seed: int = 0) -> Split:
     """The split ``name`` over ``logs`` (see :func:`build_dataset` for the arguments)."""
+    check_split_inputs(name, zones=zones, lilja=lilja, split_json=split_json)
     if split_json is not None:
         return split_from_data_dict(logs, name, split_json)
-    if name not in SPLIT_NAMES:
-        raise ValueError(f"unknown split {name!r}; valid splits: {', '.join(SPLIT_NAMES)} (or pass a split JSON)")
     if name == "original":
         return split_original(logs, seed)
     if lilja is not None:
         return split_from_log_lists(logs, name, read_lilja_lists(lilja, name))
-    if name == "near":
-        if zones is None:
-            raise ValueError("split 'near' needs zones: a synthetic world, --zones FILE or --lilja DIR")
+    if name == "near" and zones is not None:  # check_split_inputs refused near without zones
         return split_near(logs, zones)
     return split_far(logs, name, zones.far_folds if zones is not None else None)
 
@@ -248,18 +262,18 @@ def build_dataset(
         seed: seed of the random ``original`` split of logs in no data_dict.
 
     Raises:
-        ValueError: unknown split or range (before any work).
+        ValueError: unknown split or range, or a split its inputs cannot make (all before any work).
+        FileNotFoundError: no logs, an unfinished synthetic world, or a missing Lilja list (before any work).
         GroundTruthBuildError: some logs failed (after the others completed), unless ``skip_bad_logs``.
     """
     out_dir = Path(out)
     get_range(range_name)
     if split is None:
         split = Path(split_json).stem if split_json is not None else "original"
-    if split_json is None and split not in SPLIT_NAMES:
-        raise ValueError(f"unknown split {split!r}; valid splits: {', '.join(SPLIT_NAMES)} (or pass a split JSON)")
     logs_dir, source, world_zones = resolve_logs_root(logs)
     zone_set = read_zone_file(zones) if zones is not None else world_zones
     released = read_data_dict(split_json) if split_json is not None else None
+    check_split_inputs(split, zones=zone_set, lilja=lilja, split_json=released)
     keyframe_dict = read_data_dict(openlane_dict) if openlane_dict is not None else released
     log_dirs = find_logs(logs_dir)
     if not log_dirs:
