@@ -11,6 +11,8 @@ the city's texture is built and numba has compiled (both are reported separately
 from __future__ import annotations
 
 import argparse
+import os
+import resource
 import shutil
 import tempfile
 import time
@@ -54,15 +56,20 @@ def bench_world(workers: int) -> None:
     cfg = make_config("default", workers=workers)
     tmp = Path(tempfile.mkdtemp())
     try:
+        load = os.getloadavg()[0]
         t0 = time.perf_counter()
+        c0 = time.process_time() + resource.getrusage(resource.RUSAGE_CHILDREN).ru_utime
         root = generate_world(cfg, tmp / "world")
         wall = time.perf_counter() - t0
+        cpu = time.process_time() + resource.getrusage(resource.RUSAGE_CHILDREN).ru_utime - c0
         files = [p for p in root.rglob("*") if p.is_file()]
         size = sum(p.stat().st_size for p in files)
         n_kf = cfg.n_cities * cfg.logs_per_city * cfg.keyframes_per_log
         print(f"default world: {cfg.n_cities} cities x {cfg.logs_per_city} logs x {cfg.keyframes_per_log} keyframes "
               f"= {n_kf} keyframes; {wall:.1f} s wall with {workers} workers ({n_kf / wall:.1f} keyframes/s); "
               f"{size / 1e6:.0f} MB in {len(files)} files")
+        print(f"CPU time {cpu:.0f} s (user, parent + workers) = {cpu / workers:.0f} s per core; load average "
+              f"{load:.1f} -> {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores during the run")
     finally:
         shutil.rmtree(tmp)
 

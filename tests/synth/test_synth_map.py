@@ -114,19 +114,28 @@ def test_crossings_and_drivable_areas_exist(cities) -> None:
     y=st.floats(-500, 500),
     az=st.floats(-np.pi, np.pi),
     el=st.floats(-1.5, -0.03),
+    gridded=st.booleans(),
 )
-def test_sphere_tracing_lands_on_the_terrain(seed, grade, x, y, az, el) -> None:
+def test_sphere_tracing_lands_on_the_terrain(seed, grade, x, y, az, el, gridded) -> None:
+    """The hit lies on the analytic terrain (within 1 cm) and the ray stays above ground before it,
+    both with the analytic height and with the 2 m height grid the renderer uses."""
     t = make_terrain(np.random.default_rng(seed), grade, 250.0)
     gx, gy = t.gradient(np.array([x]), np.array([y]))
     assert np.hypot(gx, gy)[0] <= t.lipschitz + 1e-12
+    if gridded:
+        xs, ys = x - 320 + 2.0 * np.arange(321), y - 320 + 2.0 * np.arange(321)
+        hgrid, hmeta = t.height(xs[None, :], ys[:, None]), np.array([x - 320, y - 320, 2.0])
+    else:
+        hgrid, hmeta = np.zeros((1, 1)), np.array([0.0, 0.0, 1.0])  # empty grid: analytic everywhere
     oz = float(t.height(x, y)) + 1.6
     d = np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
-    hit = trace_ground(t.waves, t.base_m, t.lipschitz, x, y, oz, d[0], d[1], d[2], 2000.0)
+    tmax = 300.0
+    hit = trace_ground(t.waves, t.base_m, t.lipschitz, hgrid, hmeta, x, y, oz, d[0], d[1], d[2], tmax)
     if hit < 0:
         assert abs(el) < 0.2  # only shallow rays may miss within range
         return
     p = np.array([x, y, oz]) + hit * d
     assert abs(p[2] - float(t.height(p[0], p[1]))) < 0.01
-    ts = np.linspace(0.0, hit * 0.999, 200)  # no earlier crossing: the ray stays above ground before it
+    ts = np.linspace(0.0, hit * 0.999, 200)
     above = oz + ts * d[2] - t.height(x + ts * d[0], y + ts * d[1])
     assert np.all(above > -0.01)

@@ -72,7 +72,8 @@ def write_calibration(log_dir: Path, cams: list[Camera], lidar: Lidar) -> None:
 
 
 def _pts(a: np.ndarray) -> list[dict[str, float]]:
-    return [{"x": round(float(p[0]), 2), "y": round(float(p[1]), 2), "z": round(float(p[2]), 2)} for p in a]
+    """AV2 point records, rounded to 1 cm as in the real map files."""
+    return [{"x": x, "y": y, "z": z} for x, y, z in np.round(np.asarray(a, np.float64), 2).tolist()]
 
 
 def crop_ids(cmap: CityMap, centres: dict[int, np.ndarray], route_xy: np.ndarray,

@@ -23,6 +23,8 @@ from .terrain import Terrain, make_terrain
 from .texture import GroundTexture, build_texture
 
 TEXTURE_MARGIN_M = 50.0
+HEIGHT_GRID_RES_M = 2.0
+HEIGHT_GRID_MARGIN_M = 320.0
 STREAM_STYLE, STREAM_TERRAIN, STREAM_NETWORK, STREAM_MAP, STREAM_TEXTURE, STREAM_SCENERY = range(1, 7)
 
 
@@ -47,6 +49,7 @@ class City:
     texture_res: float
     _texture: GroundTexture | None = field(default=None, repr=False)
     _scenery: np.ndarray | None = field(default=None, repr=False)
+    _height_grid: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
 
     def rotate(self, local: np.ndarray) -> np.ndarray:
         """Lattice-local (P, 2) -> city frame."""
@@ -62,6 +65,19 @@ class City:
             self._texture = build_texture(self.cmap, self.style, (corner[0], corner[1], self.style.rotation_rad),
                                           (2 * half, 2 * half), self.texture_res, rng)
         return self._texture
+
+    @property
+    def height_grid(self) -> tuple[np.ndarray, np.ndarray]:
+        """Terrain z sampled every ``HEIGHT_GRID_RES_M`` over the city plus camera range: (grid (R, C), meta (3,))."""
+        if self._height_grid is None:
+            lo = self.network.nodes.min(axis=0) - HEIGHT_GRID_MARGIN_M
+            hi = self.network.nodes.max(axis=0) + HEIGHT_GRID_MARGIN_M
+            cols, rows = (np.ceil((hi - lo) / HEIGHT_GRID_RES_M)).astype(int) + 1
+            xs = lo[0] + np.arange(cols) * HEIGHT_GRID_RES_M
+            ys = lo[1] + np.arange(rows) * HEIGHT_GRID_RES_M
+            grid = self.terrain.height(xs[None, :], ys[:, None])
+            self._height_grid = (np.ascontiguousarray(grid), np.array([lo[0], lo[1], HEIGHT_GRID_RES_M]))
+        return self._height_grid
 
     @property
     def scenery(self) -> np.ndarray:

@@ -52,7 +52,7 @@ class WorldConfig:
     preset: str = "default"
     seed: int = 0
     n_cities: int = 6
-    logs_per_city: int = 10
+    logs_per_city: int = 8
     keyframes_per_log: int = 32
     keyframe_interval_s: float = 0.5
     city_extent_m: float = 440.0

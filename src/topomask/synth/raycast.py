@@ -36,7 +36,25 @@ def _iceil(x):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def trace_ground(waves, base, lip, ox, oy, oz, dx, dy, dz, tmax):  # type: ignore[no-untyped-def]
+def ground_z(waves, base, hgrid, hmeta, x, y):  # type: ignore[no-untyped-def]
+    """Terrain z at (x, y): bilinear in the city's precomputed height grid (``hmeta`` = x0, y0, res;
+    node (r, c) at (x0 + c res, y0 + r res)), the analytic height outside it. With >= 130 m
+    wavelengths and a 2 m grid the two differ by < 1 mm."""
+    px = (x - hmeta[0]) / hmeta[2]
+    py = (y - hmeta[1]) / hmeta[2]
+    rows, cols = hgrid.shape
+    if px < 0.0 or py < 0.0 or px >= cols - 1.0 or py >= rows - 1.0:
+        return terrain_height(waves, base, x, y)
+    c0 = int(px)
+    r0 = int(py)
+    fx = px - c0
+    fy = py - r0
+    return ((1 - fx) * (1 - fy) * hgrid[r0, c0] + fx * (1 - fy) * hgrid[r0, c0 + 1]
+            + (1 - fx) * fy * hgrid[r0 + 1, c0] + fx * fy * hgrid[r0 + 1, c0 + 1])
+
+
+@numba.njit(cache=True)
+def trace_ground(waves, base, lip, hgrid, hmeta, ox, oy, oz, dx, dy, dz, tmax):  # type: ignore[no-untyped-def]
     """Distance along unit ray (o, d) to the terrain, or -1 when it is not hit within ``tmax`` m."""
     dxy = math.sqrt(dx * dx + dy * dy)
     denom = lip * dxy - dz
@@ -44,7 +62,7 @@ def trace_ground(waves, base, lip, ox, oy, oz, dx, dy, dz, tmax):  # type: ignor
         return -1.0
     t = 0.0
     for _ in range(400):
-        f = oz + t * dz - terrain_height(waves, base, ox + t * dx, oy + t * dy)
+        f = oz + t * dz - ground_z(waves, base, hgrid, hmeta, ox + t * dx, oy + t * dy)
         if f < 0.3:
             break
         t += f / denom
@@ -52,18 +70,18 @@ def trace_ground(waves, base, lip, ox, oy, oz, dx, dy, dz, tmax):  # type: ignor
             return -1.0
     else:
         return -1.0
-    for _ in range(6):
+    for _ in range(8):
         x = ox + t * dx
         y = oy + t * dy
-        f = oz + t * dz - terrain_height(waves, base, x, y)
+        f = oz + t * dz - ground_z(waves, base, hgrid, hmeta, x, y)
+        if abs(f) < 1e-3:
+            break
         gx, gy = terrain_gradient(waves, x, y)
         df = dz - gx * dx - gy * dy
         if df >= -1e-9:
             t += f / denom
         else:
             t -= f / df
-        if abs(f) < 1e-4:
-            break
     if t < 0.0 or t > tmax:
         return -1.0
     return t
@@ -216,8 +234,8 @@ def _object_albedo(obj, face, px, py, pz, sky_h0, sky_h1, sky_h2, out):  # type:
 
 
 @numba.njit(cache=True)
-def render_camera(R, origin, fx, fy, cx, cy, width, height, waves, base, lip, tex_data, tex_meta,  # type: ignore[no-untyped-def]
-                  tex_frame, base_rgba, objects, light, tmax):
+def render_camera(R, origin, fx, fy, cx, cy, width, height, waves, base, lip, hgrid, hmeta,  # type: ignore[no-untyped-def]
+                  tex_data, tex_meta, tex_frame, base_rgba, objects, light, tmax):
     """Render one pinhole camera. ``R`` (3, 3) camera->city, ``origin`` (3,) city metres.
 
     ``tex_frame`` (5,) = (ox, oy, cos a, sin a, res). Returns linear RGB (height, width, 3) float32
@@ -240,7 +258,7 @@ def render_camera(R, origin, fx, fy, cx, cy, width, height, waves, base, lip, te
             dirs[v, u, 0] = dx
             dirs[v, u, 1] = dy
             dirs[v, u, 2] = dz
-            t = trace_ground(waves, base, lip, ox, oy, oz, dx, dy, dz, tmax)
+            t = trace_ground(waves, base, lip, hgrid, hmeta, ox, oy, oz, dx, dy, dz, tmax)
             if t > 0:
                 depth[v, u] = t
                 hit[v, u] = -1
@@ -351,8 +369,8 @@ def render_camera(R, origin, fx, fy, cx, cy, width, height, waves, base, lip, te
 
 
 @numba.njit(cache=True)
-def cast_lidar(R, origin, elevations, n_az, waves, base, lip, tex_data, tex_meta, tex_frame, base_rgba,  # type: ignore[no-untyped-def]
-               objects, tmax):
+def cast_lidar(R, origin, elevations, n_az, waves, base, lip, hgrid, hmeta,  # type: ignore[no-untyped-def]
+               tex_data, tex_meta, tex_frame, base_rgba, objects, tmax):
     """Cast the spinning LiDAR's beams. ``R`` (3, 3) sensor->city, ``origin`` (3,) city metres.
 
     Beam b at azimuth k points along (cos e cos a, cos e sin a, sin e) in the sensor frame with
@@ -379,7 +397,7 @@ def cast_lidar(R, origin, elevations, n_az, waves, base, lip, tex_data, tex_meta
             dirs[b, k, 0] = dx
             dirs[b, k, 1] = dy
             dirs[b, k, 2] = dz
-            t = trace_ground(waves, base, lip, ox, oy, oz, dx, dy, dz, tmax)
+            t = trace_ground(waves, base, lip, hgrid, hmeta, ox, oy, oz, dx, dy, dz, tmax)
             if t > 0:
                 px = ox + t * dx
                 py = oy + t * dy

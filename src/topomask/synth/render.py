@@ -62,7 +62,7 @@ def render_images(city: City, cams: list[Camera], ego_R: np.ndarray, ego_t: np.n
         R = ego_R @ cam.R
         o = ego_R @ cam.t + ego_t
         img, _ = render_camera(R, o, cam.fx, cam.fy, cam.cx, cam.cy, cam.width, cam.height, t.waves, t.base_m,
-                               t.lipschitz, data, meta, frame, base, objs, light, CAMERA_RANGE_M)
+                               t.lipschitz, *city.height_grid, data, meta, frame, base, objs, light, CAMERA_RANGE_M)
         out[cam.name] = _develop(img, visit, rng)
     return out
 
@@ -93,7 +93,7 @@ def render_lidar(city: City, lidar: Lidar, ego_R: np.ndarray, ego_t: np.ndarray,
     o = ego_R @ lidar.t + ego_t
     t = city.terrain
     rng_m, refl, cosi = cast_lidar(R, o, lidar.elevations, lidar.azimuth_steps, t.waves, t.base_m, t.lipschitz,
-                                   data, meta, frame, base, objs, lidar.max_range_m)
+                                   *city.height_grid, data, meta, frame, base, objs, lidar.max_range_m)
     na = rng_m.shape[1]
     power = refl * cosi / np.maximum(rng_m / 100.0, 1e-3) ** 2
     threshold = DETECTION_POWER * np.exp(0.35 * rng.normal(size=rng_m.shape))
