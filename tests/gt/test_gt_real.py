@@ -162,3 +162,19 @@ def test_divider_deduplication_on_real_maps(shared_data) -> None:
         dist, _ = tree.query(candidates)
         assert np.mean(dist < DEDUP_THRESHOLD_M) >= 0.995, log_dir.name
         assert len(dividers) < len(_candidates(amap)) / 2  # AV2 stores most painted lines twice or in pieces
+
+
+def test_camera_entries_project_the_lane_ahead_into_the_front_image(real_gt) -> None:
+    """extrinsic is camera -> ego and K is in pixels: lane points 5-40 m ahead land inside the front image."""
+    _, frames = real_gt
+    frame = frames["7fab2350-7eaf-3b7e-a39d-6937a4c1bede"][0]
+    cam = frame["sensor"]["ring_front_center"]
+    rot, trans = cam["extrinsic"]["rotation"], cam["extrinsic"]["translation"]
+    pts = np.concatenate([it["points"] for it in frame["annotation"]["lane_centerline"]]).astype(np.float64)
+    ahead = pts[(pts[:, 0] > 5) & (pts[:, 0] < 40) & (np.abs(pts[:, 1]) < 3)]
+    assert len(ahead) > 50
+    in_cam = (ahead - trans) @ rot  # ego -> camera: R^T (p - t)
+    assert np.all(in_cam[:, 2] > 0)
+    uv = in_cam @ cam["intrinsic"]["K"].T
+    uv = uv[:, :2] / uv[:, 2:]
+    assert np.all((uv[:, 0] > 0) & (uv[:, 0] < 1550) & (uv[:, 1] > 1024) & (uv[:, 1] < 2048))  # below the horizon
