@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import Tensor
+
+if TYPE_CHECKING:
+    from topomask.raster import FrameTargets
 
 
 @dataclass
@@ -53,7 +57,7 @@ class LaneTargets:
         return LaneTargets(**{f.name: getattr(self, f.name).pin_memory() for f in fields(self)})
 
     @classmethod
-    def from_frame_targets(cls, frame_targets: object, topology: np.ndarray) -> LaneTargets:
+    def from_frame_targets(cls, frame_targets: FrameTargets, topology: np.ndarray) -> LaneTargets:
         """Convert ``topomask.raster.FrameTargets`` (numpy) plus the ``topology_lclc`` matrix."""
         return cls(
             labels=torch.as_tensor(np.asarray(frame_targets.labels), dtype=torch.int64),
