@@ -44,16 +44,27 @@ PANEL_LAYOUT = (("ring_front_left", "ring_front_center", "ring_front_right"),
                 ("ring_rear_left", None, "ring_rear_right"))
 
 
+def _project(points_ego: np.ndarray, K: np.ndarray, cam_to_ego: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Ego points ``(P, 3)`` -> image pixels ``(P, 2)`` and camera depths ``(P,)`` (no visibility test)."""
+    ego_to_cam = np.linalg.inv(cam_to_ego)
+    cam = points_ego @ ego_to_cam[:3, :3].T + ego_to_cam[:3, 3]
+    uvw = cam @ K.T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return uvw[:, :2] / uvw[:, 2:3], cam[:, 2]
+
+
+def _in_view(uv: np.ndarray, depth: np.ndarray, width: int, height: int, min_depth: float,
+             max_depth: float = np.inf) -> np.ndarray:
+    return ((depth > min_depth) & (depth < max_depth) & (uv[:, 0] >= 0) & (uv[:, 0] < width) & (uv[:, 1] >= 0)
+            & (uv[:, 1] < height))
+
+
 def project_to_image(points_ego: np.ndarray, K: np.ndarray, cam_to_ego: np.ndarray, width: int, height: int,
                      min_depth: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
     """Ego points ``(P, 3)`` -> image pixels ``(Q, 2)`` ``(u, v)`` and camera depths ``(Q,)`` of those in view."""
-    ego_to_cam = np.linalg.inv(cam_to_ego)
-    cam = points_ego @ ego_to_cam[:3, :3].T + ego_to_cam[:3, 3]
-    front = cam[:, 2] > min_depth
-    uvw = cam[front] @ K.T
-    uv = uvw[:, :2] / uvw[:, 2:3]
-    inside = (uv[:, 0] >= 0) & (uv[:, 0] < width) & (uv[:, 1] >= 0) & (uv[:, 1] < height)
-    return uv[inside], cam[front][inside, 2]
+    uv, depth = _project(points_ego, K, cam_to_ego)
+    keep = _in_view(uv, depth, width, height, min_depth)
+    return uv[keep], depth[keep]
 
 
 def _png(fig: plt.Figure) -> bytes:
@@ -64,7 +75,7 @@ def _png(fig: plt.Figure) -> bytes:
 
 
 def lidar_overlay(log_dir: Path, preprocess: ImagePreprocess, out: Path, cameras: Sequence[str] = RING_CAMERAS,
-                  upscale: int = 4) -> dict[str, int]:
+                  point_size: float = 1.5) -> dict[str, int]:
     """Save the overlay figure; returns the number of LiDAR points drawn per camera."""
     from topomask.av2 import SensorLog, read_lidar_sweep
 
@@ -91,7 +102,7 @@ def lidar_overlay(log_dir: Path, preprocess: ImagePreprocess, out: Path, cameras
             uv, depth = project_to_image(points, rig.intrinsics[i], rig.cam_to_ego[i], *content)
             counts[name] = len(uv)
             ax.imshow(image.permute(1, 2, 0).numpy(), extent=(0, preprocess.out_width, preprocess.out_height, 0))
-            ax.scatter(uv[:, 0], uv[:, 1], c=np.clip(depth, 0, 60), cmap="turbo", s=max(0.5, 6 / upscale),
+            ax.scatter(uv[:, 0], uv[:, 1], c=np.clip(depth, 0, 60), cmap="turbo", s=point_size,
                        vmin=0, vmax=60, linewidths=0)
             ax.set_xlim(0, preprocess.out_width)
             ax.set_ylim(preprocess.out_height, 0)
@@ -110,14 +121,8 @@ def ground_coverage(rig: CameraRig, grid: BevGrid, content_wh: Sequence[tuple[in
     points = np.concatenate([centres, np.full((len(centres), 1), ground_z)], axis=1)
     cover = np.zeros((len(rig.names), len(centres)), dtype=bool)
     for i in range(len(rig.names)):
-        ego_to_cam = np.linalg.inv(rig.cam_to_ego[i])
-        cam = points @ ego_to_cam[:3, :3].T + ego_to_cam[:3, 3]
-        uvw = cam @ rig.intrinsics[i].T
-        with np.errstate(divide="ignore", invalid="ignore"):
-            uv = uvw[:, :2] / uvw[:, 2:3]
-        width, height = content_wh[i]
-        cover[i] = ((cam[:, 2] > 0.1) & (cam[:, 2] < max_depth) & (uv[:, 0] >= 0) & (uv[:, 0] < width)
-                    & (uv[:, 1] >= 0) & (uv[:, 1] < height))
+        uv, depth = _project(points, rig.intrinsics[i], rig.cam_to_ego[i])
+        cover[i] = _in_view(uv, depth, *content_wh[i], min_depth=0.1, max_depth=max_depth)
     return cover.reshape(len(rig.names), grid.height, grid.width)
 
 
