@@ -50,6 +50,12 @@ def bench_keyframes(n: int) -> None:
           f"({n / cpu:.2f} per CPU-second); {size / n / 1e3:.0f} kB per keyframe on disk")
 
 
+def _cpu_seconds() -> float:
+    """User + system CPU seconds of this process and its finished children (the pool workers)."""
+    own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+
 def bench_world(workers: int) -> None:
     from topomask.synth import generate_world, make_config
 
@@ -58,17 +64,17 @@ def bench_world(workers: int) -> None:
     try:
         load = os.getloadavg()[0]
         t0 = time.perf_counter()
-        c0 = time.process_time() + resource.getrusage(resource.RUSAGE_CHILDREN).ru_utime
+        c0 = _cpu_seconds()
         root = generate_world(cfg, tmp / "world")
         wall = time.perf_counter() - t0
-        cpu = time.process_time() + resource.getrusage(resource.RUSAGE_CHILDREN).ru_utime - c0
+        cpu = _cpu_seconds() - c0
         files = [p for p in root.rglob("*") if p.is_file()]
         size = sum(p.stat().st_size for p in files)
         n_kf = cfg.n_cities * cfg.logs_per_city * cfg.keyframes_per_log
         print(f"default world: {cfg.n_cities} cities x {cfg.logs_per_city} logs x {cfg.keyframes_per_log} keyframes "
               f"= {n_kf} keyframes; {wall:.1f} s wall with {workers} workers ({n_kf / wall:.1f} keyframes/s); "
               f"{size / 1e6:.0f} MB in {len(files)} files")
-        print(f"CPU time {cpu:.0f} s (user, parent + workers) = {cpu / workers:.0f} s per core; load average "
+        print(f"CPU time {cpu:.0f} s (user + system, parent + workers) = {cpu / workers:.0f} s per core; load average "
               f"{load:.1f} -> {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores during the run")
     finally:
         shutil.rmtree(tmp)

@@ -248,6 +248,9 @@ def generate_world(cfg: WorldConfig, out: str | os.PathLike[str] | None = None, 
     doc = world_description(cfg, cities, {p.log_id: meta[p.log_id] for p in plans})
     write_json_atomic(tmp / "world.json", doc)
     write_bytes_atomic(tmp / "COMPLETE", (config_hash(cfg) + "\n").encode())
+    if is_complete(root, cfg):  # another process finished the same world meanwhile
+        shutil.rmtree(tmp)
+        return root
     if root.exists():
         root.rmdir()
     os.replace(tmp, root)
