@@ -4,9 +4,10 @@
   transformed intrinsics, so the whole chain (calibration, resize, crop, extrinsics) is checked at once.
 * ``frusta``: which BEV cells the cameras' lift samples reach, computed from the encoder's own pooling table.
 * ``ground-splat``: lifts every image pixel's RGB to where its ray meets the ground plane (a one-hot depth),
-  splats it with the encoder's pooling tables and draws the map's lane centrelines on top with
-  ``BevGrid.world_to_grid``: road paint and centrelines line up only if calibration, pre-processing, lift,
-  pooling and the BEV layout all agree with the raster targets' convention.
+  splats it with the encoder's pooling tables, voxelises the LiDAR sweep with the LiDAR branch's own
+  ``voxelize_points``, and draws the map's lane centrelines on both with ``BevGrid.world_to_grid``: road and
+  centrelines line up only if calibration, pre-processing, lift, pooling, voxelisation and the BEV layout all
+  agree with the raster targets' convention.
 
 Usage::
 
@@ -33,6 +34,7 @@ import torch
 from topomask.io import write_bytes_atomic
 from topomask.model.bev.geometry import covering_depth_max, depth_bin_centres
 from topomask.model.bev.image_transform import ImagePreprocess
+from topomask.model.bev.lidar import voxelize_points
 from topomask.model.bev.presets import IMAGE_PREPROCESS, PRESETS, RING_CAMERAS
 from topomask.model.bev.rig import CameraRig, rig_from_calibration
 from topomask.model.bev.voxel_pool import build_pooling_table, voxel_pool
@@ -202,7 +204,7 @@ def ground_depth_onehot(rig: CameraRig, image_hw: tuple[int, int], depths: torch
 def ground_splat(log_dir: Path, preset: str, preprocess: ImagePreprocess, out: Path,
                  cameras: Sequence[str] = RING_CAMERAS) -> float:
     """Save the ground-splat figure; returns the fraction of BEV cells that received colour."""
-    from topomask.av2 import SensorLog, compute_midpoint_line
+    from topomask.av2 import SensorLog, compute_midpoint_line, read_lidar_sweep
 
     log = SensorLog(log_dir)
     grid = PRESETS[preset]["grid"]
@@ -226,19 +228,30 @@ def ground_splat(log_dir: Path, preset: str, preprocess: ImagePreprocess, out: P
     bev = pooled.sum(0)
     colour = (bev[..., :3] / bev[..., 3:].clamp(min=1)).numpy()
     filled = float((bev[..., 3] > 0).float().mean())
+    lidar_ts = int(np.asarray(log.lidar_timestamps())[np.argmin(np.abs(np.asarray(log.lidar_timestamps()) - ts))])
+    sweep = torch.from_numpy(read_lidar_sweep(log.lidar_path(lidar_ts)))
+    voxel, kept = voxelize_points(sweep, grid)  # the LiDAR branch's own voxelisation
+    cell = voxel % (grid.height * grid.width)
+    hits = torch.bincount(cell, minlength=grid.height * grid.width).float()
+    intensity = torch.bincount(cell, weights=kept[:, 3].double(), minlength=grid.height * grid.width).float()
+    lidar_bev = torch.where(hits > 0, intensity / hits.clamp(min=1), torch.nan).view(grid.height, grid.width)
     ego_from_city = log.poses.at(ts).inverse()
-    fig, ax = plt.subplots(figsize=(6, 10))
-    ax.imshow(colour, interpolation="nearest")
-    for lane in log.map.lane_segments.values():
-        centre, _ = compute_midpoint_line(lane.left_boundary, lane.right_boundary)
-        rc = grid.world_to_grid(ego_from_city.transform_points(centre)[:, :2])
-        ax.plot(rc[:, 1], rc[:, 0], color="red", lw=0.8)
-    ax.set_xlim(-0.5, grid.width - 0.5)
-    ax.set_ylim(grid.height - 0.5, -0.5)
-    ax.set_xlabel("grid column (0 = y_max, left)")
-    ax.set_ylabel("grid row (0 = x_max, forward)")
-    ax.set_title(f"image RGB lifted to the ground plane and splatted ({100 * filled:.0f}% of cells)\n"
-                 f"red: map lane centrelines via BevGrid.world_to_grid\nlog {log.log_id}, t {ts}", fontsize=8)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 9.5))
+    axes[0].imshow(colour, interpolation="nearest")
+    axes[0].set_title(f"camera RGB lifted to the ground plane, splatted ({100 * filled:.0f}% of cells)", fontsize=8)
+    axes[1].imshow(lidar_bev.numpy(), interpolation="nearest", cmap="magma")
+    axes[1].set_title(f"LiDAR sweep {lidar_ts}: mean intensity per cell (voxelize_points)", fontsize=8)
+    for ax in axes:
+        for lane in log.map.lane_segments.values():
+            centre, _ = compute_midpoint_line(lane.left_boundary, lane.right_boundary)
+            rc = grid.world_to_grid(ego_from_city.transform_points(centre)[:, :2])
+            ax.plot(rc[:, 1], rc[:, 0], color="cyan" if ax is axes[1] else "red", lw=0.8)
+        ax.set_xlim(-0.5, grid.width - 0.5)
+        ax.set_ylim(grid.height - 0.5, -0.5)
+        ax.set_xlabel("grid column (0 = y_max, left)")
+        ax.set_ylabel("grid row (0 = x_max, forward)")
+    fig.suptitle(f"{preset} grid; lines: map lane centrelines via BevGrid.world_to_grid\nlog {log.log_id}, "
+                 f"camera t {ts}", fontsize=9)
     write_bytes_atomic(out, _png(fig))
     return filled
 
