@@ -81,3 +81,35 @@ def test_sigkill_mid_second_job_then_rerun_skips_resumes_and_runs(
                 for metric, value in values.items():
                     expected = reference[key]["metrics"][output_type][mode][metric]
                     assert value == pytest.approx(expected, abs=1e-6), (key, output_type, mode, metric)
+
+
+@pytest.mark.slow
+def test_sigterm_saves_last_checkpoint_and_the_rerun_resumes_from_it(tmp_path: Path, toy_runs: Path) -> None:
+    """Preemption: SIGTERM between periodic checkpoints still leaves a resumable last.ckpt."""
+    args = [*TOY, "trainer.max_steps=32", "checkpoint_every_n_steps=100", "+toy.step_sleep_s=0.1"]
+    (cell,) = sweep_cells(None, args)
+    job = train_dir(cell.cfg)
+    proc = subprocess.Popen([sys.executable, "-m", "topomask.run", *args], cwd=tmp_path, env=toy_env(tmp_path),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    metrics_csv = job / "logs" / "csv" / "attempt_1" / "metrics.csv"
+    deadline = time.monotonic() + 240
+    try:
+        while not (job / "attempts.json").is_file():
+            assert proc.poll() is None and time.monotonic() < deadline
+            time.sleep(0.05)
+        time.sleep(1.5)  # some steps in, long before the first periodic checkpoint (step 100)
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert metrics_csv.parent.is_dir()
+    ckpt = job / "checkpoints" / "last.ckpt"
+    stopped_at = _step(ckpt)
+    assert 0 < stopped_at < 32
+    assert not (job / "failed.json").exists() and not (job / "running.json").exists()
+    assert not (job / "final_metrics.json").exists()
+
+    run_cli(args, tmp_path)
+    record = json.loads((job / "final_metrics.json").read_text())
+    assert record["resumed_from_step"] == stopped_at and record["steps"] == 32

@@ -15,14 +15,14 @@ import lightning.pytorch as pl
 import torch
 from hydra.errors import InstantiationException
 from hydra.utils import instantiate
-from lightning.pytorch.callbacks import ModelCheckpoint, ProgressBar
+from lightning.pytorch.callbacks import ProgressBar
 from omegaconf import DictConfig, OmegaConf
 
 from topomask.harness.jobs import CHECKPOINT_DIR
 
 
 def build_callbacks(cfg: DictConfig, job_dir: Path) -> list[pl.Callback]:
-    """Instantiate every non-null ``cfg.callbacks`` entry; ModelCheckpoints get the pinned dirpath.
+    """Instantiate every non-null ``cfg.callbacks`` entry; entries with a ``dirpath`` key get the pinned folder.
 
     Progress-bar callbacks are dropped when ``trainer.enable_progress_bar`` is false.
     """
@@ -30,11 +30,10 @@ def build_callbacks(cfg: DictConfig, job_dir: Path) -> list[pl.Callback]:
     for name, node in (cfg.get("callbacks") or {}).items():
         if node is None or "_target_" not in node:
             continue
-        callback = instantiate(node)
+        pinned = {"dirpath": str(job_dir / CHECKPOINT_DIR)} if "dirpath" in node else {}
+        callback = instantiate(node, **pinned)
         if isinstance(callback, ProgressBar) and not cfg.trainer.get("enable_progress_bar", True):
             continue
-        if isinstance(callback, ModelCheckpoint):
-            callback.dirpath = str(job_dir / CHECKPOINT_DIR)
         if not isinstance(callback, pl.Callback):
             raise TypeError(f"callbacks.{name}: {node._target_} is not a lightning Callback")
         callbacks.append(callback)

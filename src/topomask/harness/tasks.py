@@ -43,6 +43,7 @@ from topomask.harness.lightning_setup import build_trainer, checkpoint_step
 from topomask.harness.pipeline import builder
 from topomask.harness.records import (
     RECORD_FILE,
+    RUNNING_FILE,
     RunRecord,
     git_state,
     hardware_info,
@@ -106,11 +107,18 @@ def _record(cfg: DictConfig, kind: str, config_hash: str, metrics: dict, timings
 
 
 def _guarded(job_dir: Path, description: str, work: Any) -> Any:
-    """Run ``work()`` with the running marker set; on error write ``failed.json`` and re-raise."""
+    """Run ``work()`` with the running marker set; on error write ``failed.json`` and re-raise.
+
+    An interruption (SIGTERM, Ctrl-C: ``SystemExit`` / ``KeyboardInterrupt``) is not a failure: only
+    the running marker is removed, and the job stays resumable from its ``last.ckpt``.
+    """
     job_dir.mkdir(parents=True, exist_ok=True)
     mark_running(job_dir, description)
     try:
         return work()
+    except (KeyboardInterrupt, SystemExit):
+        (job_dir / RUNNING_FILE).unlink(missing_ok=True)
+        raise
     except BaseException as err:
         mark_failed(job_dir, err)
         raise
