@@ -190,6 +190,9 @@ def test_splits_on_a_synthetic_world(small_world: Path, tmp_path: Path) -> None:
         whole_test = [_inside_convex(p, log.trajectory_xy).all() for p in world.zones[log.city].get("test", [])]
         assert (part == "val") == any(whole)
         assert (part == "test") == (any(whole_test) and not any(whole))
+    # Pointing at the world's logs/ folder is the same as pointing at the world.
+    again = build_dataset(small_world / "logs", out, split="near", workers=1, progress=False)
+    assert again.split.assignment == results["near"].split.assignment and again.redone == []
     original = results["original"].split.overlap
     near_overlap = near.overlap
 

@@ -182,6 +182,8 @@ def resolve_logs_root(logs: str | os.PathLike[str]) -> tuple[Path, str, ZoneSet 
     root = Path(logs)
     if not root.is_dir():
         raise FileNotFoundError(f"{root}: not a folder (expected a folder of AV2 logs or a synthetic world)")
+    if root.name == "logs" and (root.parent / "world.json").is_file():  # a world's logs/ folder itself
+        root = root.parent
     if (root / "world.json").is_file():
         if not (root / "COMPLETE").is_file():
             raise FileNotFoundError(f"{root}: synthetic world has no COMPLETE marker (still being written?)")
@@ -284,7 +286,7 @@ def build_dataset(
         dup = sorted({n for n in names if names.count(n) > 1})
         raise ValueError(f"{logs_dir}: several log folders share the id(s) {dup}; pass a folder with each log once")
 
-    data_root = Path(logs).resolve()
+    data_root = (logs_dir.parent if source == "topomask-synth" else Path(logs)).resolve()
     fingerprint = {"gt_version": GT_VERSION, "range": range_name, "source": source,
                    "lane_types": list(lane_types) if lane_types else None, "record_parts": openlane_dict is not None,
                    "keyframes": _digest(keyframe_dict) if keyframe_dict else None, "data_root": str(data_root),
