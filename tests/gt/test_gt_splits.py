@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from topomask.gt import build_dataset, read_data_dict, read_zone_file
+from topomask.gt import build_dataset, read_collection, read_data_dict, read_zone_file
 from topomask.gt.formats import write_data_dict
 from topomask.gt.keyframes import Segment
 from topomask.gt.splits import (
@@ -193,6 +193,10 @@ def test_splits_on_a_synthetic_world(small_world: Path, tmp_path: Path) -> None:
     # Pointing at the world's logs/ folder is the same as pointing at the world.
     again = build_dataset(small_world / "logs", out, split="near", workers=1, progress=False)
     assert again.split.assignment == results["near"].split.assignment and again.redone == []
+    assert again.data_root == small_world.resolve()
+    frame = next(iter(read_collection(again.collections["train"]).values()))
+    assert (again.data_root / frame["sensor"]["ring_front_center"]["image_path"]).is_file()
+    assert (again.data_root / frame["lidar_path"]).is_file()
     original = results["original"].split.overlap
     near_overlap = near.overlap
 

@@ -162,6 +162,7 @@ class DatasetResult:
         logs: log id -> summary, for every log that completed.
         failures: log id -> message, for logs that failed (only with ``skip_bad_logs``).
         redone: log ids processed in this run (the others were resumed).
+        data_root: the folder that ``image_path`` / ``lidar_path`` in frames are relative to.
     """
 
     out_dir: Path
@@ -171,6 +172,7 @@ class DatasetResult:
     logs: dict[str, LogSummary]
     failures: dict[str, str] = field(default_factory=dict)
     redone: list[str] = field(default_factory=list)
+    data_root: Path | None = None
 
 
 def resolve_logs_root(logs: str | os.PathLike[str]) -> tuple[Path, str, ZoneSet | None]:
@@ -324,6 +326,7 @@ def build_dataset(
     result = _write_split(out_dir, chosen, ordered)
     result.failures = failures
     result.redone = sorted(j.log_dir.name for j in jobs if j.log_dir.name in summaries)
+    result.data_root = data_root
     return result
 
 
