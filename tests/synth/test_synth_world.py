@@ -35,8 +35,7 @@ def test_same_seed_and_config_give_identical_files(tiny_cfg, tiny_world: Path, t
     for rel in files:
         if rel.suffix == ".jpg":
             np.testing.assert_array_equal(cv2.imread(str(ours / rel)), cv2.imread(str(theirs / rel)))
-        else:
-            assert _digest(ours / rel) == _digest(theirs / rel), rel
+        assert _digest(ours / rel) == _digest(theirs / rel), rel  # JPEG bytes too (same encoder)
 
 
 def test_other_seed_gives_other_world() -> None:
