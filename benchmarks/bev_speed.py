@@ -43,6 +43,7 @@ REPO = Path(__file__).resolve().parents[1]
 AV2_LOG = (REPO / ".." / "shared" / "data" / "av2-api-testdata" / "tests" / "unit" / "test_data" / "sensor" / "val"
            / "7fab2350-7eaf-3b7e-a39d-6937a4c1bede")
 METHODS = ("naive", "csr", "index_add", "csr+build")
+DEFAULT_REPEATS = {"tiny": 30, "paper": 5}
 #: network-input preprocessing from full-resolution AV2 calibration for each size
 PREPROCESS_FROM_AV2 = {"paper": IMAGE_PREPROCESS["paper"], "tiny": ImagePreprocess.paper_scaled(1.0, 1 / 16)}
 
@@ -169,8 +170,9 @@ def worker(args: argparse.Namespace) -> None:
 
 
 def spawn(size: str, method: str, measure: str, args: argparse.Namespace) -> dict:
+    repeats = args.repeats or DEFAULT_REPEATS[size]
     cmd = [sys.executable, __file__, "--worker", "--size", size, "--method", method, "--measure", measure,
-           "--device", args.device, "--repeats", str(args.repeats), "--threads", str(args.threads)]
+           "--device", args.device, "--repeats", str(repeats), "--threads", str(args.threads)]
     if args.amp:
         cmd.append("--amp")
     out = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
@@ -182,7 +184,9 @@ def main() -> None:
     parser.add_argument("--sizes", nargs="+", default=["tiny", "paper"], choices=sorted(PRESETS))
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--amp", action="store_true", help="bf16 lift outputs (pooling runs in float32)")
-    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--repeats", type=int, default=None,
+                        help=f"timed runs per method (default {DEFAULT_REPEATS}: many for the millisecond-scale tiny "
+                             "size so that one falls in a quiet moment of a shared machine)")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--size", help=argparse.SUPPRESS)
@@ -195,12 +199,13 @@ def main() -> None:
         return
     device_name = torch.cuda.get_device_name() if args.device.startswith("cuda") else f"CPU, {args.threads} threads"
     print(f"# bev_speed: lift+splat voxel pooling per sample (batch 1, 7 cameras) on {device_name}"
-          f"{', bf16 autocast inputs' if args.amp else ''}; best of {args.repeats}")
+          f"{', bf16 autocast inputs' if args.amp else ''}")
     for size in args.sizes:
         p = problem(size, torch.device("cpu"))
         d, h, w = len(p["depths"]), *p["feature_hw"]
         grid = p["grid"]
-        print(f"\n## {size}: grid {grid.height}x{grid.width}x{grid.z_bins}, images {p['image_hw'][1]}x"
+        print(f"\n## {size} (best of {args.repeats or DEFAULT_REPEATS[size]}): grid {grid.height}x{grid.width}x"
+              f"{grid.z_bins}, images {p['image_hw'][1]}x"
               f"{p['image_hw'][0]}, lift {h}x{w} x D={d}, C={p['feat'].shape[2]}; rig: {p['source']}")
         print(f"{'method':<11} {'fwd ms':>9} {'fwd+bwd ms':>11} {'x fwd':>7} {'x fwd+bwd':>10} "
               f"{'cpu fwd+bwd ms':>15} {'x cpu':>6} {'peak MiB':>9}")
