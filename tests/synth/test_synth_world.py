@@ -95,10 +95,13 @@ def test_world_json_zones_folds_and_logs(world_doc: dict, tiny_world: Path, tiny
     assert set(logs) == {p.name for p in (tiny_world / "logs").iterdir()}
     for log_id, meta in logs.items():
         assert meta["city"] in cities and len(meta["keyframe_timestamps_ns"]) == tiny_cfg.keyframes_per_log
+        xy = read_poses(tiny_world / "logs" / log_id).translation[:, :2]
+        zones = world_doc["zones"][meta["city"]]
+        inside = {part: point_in_polygon(xy, np.asarray(polys[0])).all() for part, polys in zones.items()}
         if meta["zone_intent"] in ("val", "test"):
-            xy = read_poses(tiny_world / "logs" / log_id).translation[:, :2]
-            poly = np.asarray(world_doc["zones"][meta["city"]][meta["zone_intent"]][0])
-            assert point_in_polygon(xy, poly).all()
+            assert inside[meta["zone_intent"]]
+        else:  # drives meant for training never lie wholly inside a held-out zone
+            assert not any(inside.values())
     assert {m["zone_intent"] for m in logs.values()} >= {"val", "any"}
 
 

@@ -39,9 +39,9 @@ from ..io import write_bytes_atomic, write_json_atomic
 from . import av2_writer
 from .city import City, build_city, city_group
 from .config import GENERATOR_VERSION, WorldConfig, config_hash
-from .geometry import arc_length
+from .geometry import arc_length, point_in_polygon
 from .render import render_images, render_lidar
-from .routes import drive, plan_route, route_path, traffic
+from .routes import Trajectory, drive, plan_route, route_path, traffic
 from .sensors import make_lidar, make_rig
 from .visits import Visit, sample_visit
 
@@ -75,8 +75,28 @@ def log_uuid(cfg_hash: str, city: int, index: int) -> str:
     return str(uuid.UUID(bytes=digest, version=4))
 
 
+def _pose_times(cfg: WorldConfig) -> tuple[np.ndarray, int]:
+    """Pose times (s, from the log start) at ``POSE_RATE_HZ`` and the pose-row step between keyframes."""
+    step = max(1, round(cfg.keyframe_interval_s * POSE_RATE_HZ))
+    n_pose = (cfg.keyframes_per_log - 1) * step + 1
+    return np.arange(n_pose) * (cfg.keyframe_interval_s / step), step
+
+
+def _trajectory(cfg: WorldConfig, city: City, lanes: list[int], visit: Visit) -> Trajectory:
+    """The ego drive along ``lanes`` under ``visit`` (the same in planning and in generation)."""
+    times, _ = _pose_times(cfg)
+    v_target = city.style.speed_mps * visit.speed_factor
+    return drive(route_path(city.graph, lanes), city.terrain, v_target,
+                 0.0 if visit.starts_stopped else v_target, times)
+
+
 def plan_logs(cfg: WorldConfig, city: City) -> list[LogPlan]:
-    """Routes and visits of every drive in ``city`` (sequential: revisits look at earlier drives)."""
+    """Routes and visits of every drive in ``city`` (sequential: revisits look at earlier drives).
+
+    A share ``zone_log_fraction`` of drives stays inside the val or test zone; every other drive
+    is re-planned until it does not lie entirely inside a zone, so the held-out share is the
+    configured one rather than whatever random drives happen to produce.
+    """
     rng = np.random.default_rng([cfg.seed, STREAM_PLAN, city.index])
     h = config_hash(cfg)
     n = cfg.logs_per_city
@@ -98,6 +118,10 @@ def plan_logs(cfg: WorldConfig, city: City) -> list[LogPlan]:
             else:
                 start = int(city.graph.street_ids[int(rng.integers(len(city.graph.street_ids)))])
             lanes = plan_route(city.graph, rng, start, need, polygon if attempt < 50 else None)
+            if lanes is not None and intent == "any" and attempt < 50:
+                xy = _trajectory(cfg, city, lanes, visit).translation[:, :2]
+                if any(point_in_polygon(xy, zone).all() for zone in city.zones.values()):
+                    lanes = None
             if lanes is not None:
                 if attempt >= 50:
                     intent = "any"
@@ -135,16 +159,11 @@ def generate_log(cfg: WorldConfig, city: City, plan: LogPlan, logs_dir: Path) ->
     """Render and write one drive; returns its world.json metadata."""
     rng = np.random.default_rng([cfg.seed, STREAM_LOG, plan.city, plan.index])
     log_dir = logs_dir / plan.log_id
-    n_kf = cfg.keyframes_per_log
-    step = max(1, round(cfg.keyframe_interval_s * POSE_RATE_HZ))
-    pose_dt = cfg.keyframe_interval_s / step
-    n_pose = (n_kf - 1) * step + 1
-    times = np.arange(n_pose) * pose_dt
-    path = route_path(city.graph, list(plan.lanes))
+    times, step = _pose_times(cfg)
+    traj = _trajectory(cfg, city, list(plan.lanes), plan.visit)
     v_target = city.style.speed_mps * plan.visit.speed_factor
-    traj = drive(path, city.terrain, v_target, 0.0 if plan.visit.starts_stopped else v_target, times)
     pose_ts = plan.t0_ns + np.round(times * 1e9).astype(np.int64)
-    kf = np.arange(0, n_pose, step)
+    kf = np.arange(0, len(times), step)
     kf_ts = pose_ts[kf]
     av2_writer.write_poses(log_dir, pose_ts, traj.rotation, traj.translation)
     cams = make_rig(cfg.camera.scale, rng)
