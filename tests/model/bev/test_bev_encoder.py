@@ -100,6 +100,10 @@ def test_bad_inputs_name_the_camera() -> None:
     K_missing[0, 5] = float("nan")
     with pytest.raises(ValueError, match="batch sample 0, camera 'ring_side_left': intrinsics is missing"):
         encoder(images, K_missing, E, lidar)
+    K_zero = K.clone()
+    K_zero[0, 3] = 0.0
+    with pytest.raises(ValueError, match="camera 'ring_rear_left': intrinsics is singular"):
+        encoder(images, K_zero, E, lidar)
     E_missing = E.clone()
     E_missing[0, 2, 0, 0] = float("inf")
     with pytest.raises(ValueError, match="camera 'ring_front_right': cam_to_ego"):

@@ -159,6 +159,11 @@ class BevEncoder(nn.Module):
                 bad_b, bad_n = (int(i) for i in torch.nonzero(~finite)[0])
                 raise ValueError(f"batch sample {bad_b}, camera {self.camera_names[bad_n]!r}: {name} is missing "
                                  "or non-finite")
+        singular = torch.linalg.det(intrinsics.detach().double()).abs() < 1e-9
+        if singular.any():
+            bad_b, bad_n = (int(i) for i in torch.nonzero(singular)[0])
+            raise ValueError(f"batch sample {bad_b}, camera {self.camera_names[bad_n]!r}: intrinsics is singular "
+                             "(an all-zero placeholder for a missing calibration?)")
         if self.use_lidar:
             if lidar is None:
                 raise ValueError("this encoder fuses LiDAR (sensor=camera_lidar) but no LiDAR sweeps were given")
