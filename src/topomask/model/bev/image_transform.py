@@ -5,8 +5,8 @@ camera) or 19 px (the others) *after* scaling, giving 1024 x 736 (width x height
 are 1550 x 2048 (front, portrait) and 2048 x 1550 (others), so after scaling the front image is 775 x 1024 and
 the others 1024 x 775. We read the paper as: take the 736-row window starting ``crop_top`` rows down, and pad
 the 775-px-wide front image on the right to the common 1024 px width (as OpenLane-V2's
-``PadMultiViewImageSame2Max`` does). The front crop of 178 scaled px is 356 AV2 px, the crop start of
-OpenLane-V2's ``CropFrontViewImageForAv2``.
+``PadMultiViewImageSame2Max`` does). The top crops are the paper's own: the OpenLane-V2 / TopoNet baselines
+instead cut the *bottom* of the front image (``CropFrontViewImageForAv2(crop_h=(0, 1906))``).
 
 Pixel convention (see :mod:`topomask.model.bev.geometry`): pixel ``(i, j)`` covers ``[j, j + 1) x [i, i + 1)``,
 so a resize by ``(sx, sy)`` maps ``u -> sx u`` and a crop of ``top`` rows maps ``v -> v - top``. Both are one
