@@ -1,0 +1,27 @@
+"""Overfit acceptance: tiny TopoMaskV3 fits 2 synthetic keyframes (mask path DET_l >= 0.9, OLS_l >= 0.8).
+
+Runs ``benchmarks/overfit_tiny.py`` end to end (synthetic world -> GT -> targets -> BEV -> decoder ->
+raster decoding -> evaluator). It takes 300 steps, about 5 minutes on an idle core (836 s on the loaded
+shared machine), so it runs only with ``TOPOMASK_OVERFIT=1``; CI sets it.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "overfit_tiny.py"
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(os.environ.get("TOPOMASK_OVERFIT") != "1",
+                    reason="about 5-15 min of CPU training; set TOPOMASK_OVERFIT=1 to run it")
+def test_tiny_model_overfits_two_synthetic_keyframes(tmp_path) -> None:
+    result = subprocess.run([sys.executable, str(SCRIPT), "--work", str(tmp_path), "--max-steps", "600"],
+                            capture_output=True, text=True, timeout=3600)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    assert "REACHED mask DET_l >= 0.9 and OLS_l >= 0.8" in result.stdout
