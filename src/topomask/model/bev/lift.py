@@ -9,7 +9,8 @@ class DepthContextHead(nn.Module):
     """``(B*N, C_in, h, w)`` PV features -> depth probabilities ``(B*N, D, h, w)`` (softmax over ``D``) and
     context features ``(B*N, C_ctx, h, w)``.
 
-    One 3x3 conv + BN + ReLU, then a 1x1 conv to ``D + C_ctx`` channels, as LSS's ``CamEncode.depthnet``.
+    One 3x3 conv + BN + ReLU (BEVDet's ``DepthNet.reduce_conv``), then a 1x1 conv to ``D + C_ctx`` channels
+    (LSS's ``CamEncode.depthnet``).
     """
 
     def __init__(self, in_channels: int, depth_bins: int, context_channels: int, mid_channels: int | None = None):
