@@ -2,7 +2,7 @@
 
 Runs ``benchmarks/overfit_tiny.py`` end to end (synthetic world -> GT -> targets -> BEV -> decoder ->
 raster decoding -> evaluator). It takes 300 steps, about 5 minutes on an idle core (836 s on the loaded
-shared machine), so it runs only with ``TOPOMASK_OVERFIT=1``; CI sets it.
+shared machine), so it runs only with ``TOPOMASK_OVERFIT=1`` (for CI or a release check).
 """
 
 from __future__ import annotations
