@@ -126,3 +126,16 @@ def test_presets_and_constructor_validation() -> None:
         build_encoder("huge")
     with pytest.raises(ValueError, match="lift_stride"):
         build_encoder("tiny", lift_stride=4)
+
+
+def test_same_seed_same_outputs_and_gradients_on_cpu() -> None:
+    images, K, E, lidar = batch_inputs(1, (96, 128), True)
+    results = []
+    for _ in range(2):
+        torch.manual_seed(3)
+        encoder = build_encoder("tiny", use_lidar=True)
+        out = encoder(images, K, E, lidar)
+        sum(f.mean() for f in out).backward()
+        results.append((out[0].detach(), encoder.lift.head.weight.grad.clone(), encoder.lidar.vfe[0].weight.grad))
+    for a, b in zip(*results):
+        assert torch.equal(a, b)
