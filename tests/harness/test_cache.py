@@ -5,10 +5,14 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
 from conftest import TOY, run_cli, toy_env
 
+from topomask.harness.sweeps import sweep_cells
+from topomask.harness.tasks import TASKS
 
-def test_threshold_sweep_re_decodes_cached_raw_outputs(tmp_path: Path) -> None:
+
+def test_threshold_sweep_re_decodes_cached_raw_outputs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     counter = tmp_path / "network_calls.txt"
     env_extra = {"TOPOMASK_TOY_COUNTER": str(counter)}
     env = toy_env(tmp_path) | env_extra
@@ -29,13 +33,19 @@ def test_threshold_sweep_re_decodes_cached_raw_outputs(tmp_path: Path) -> None:
     mask_det = {r["config"]["decode"]["tau"]: r["metrics"]["mask"]["v1.1"]["DET_l"] for r in evals}
     assert len(set(mask_det.values())) > 1  # really re-decoded under each τ
 
-    rerun = run_cli(sweep, tmp_path, env=env)
-    assert rerun.stdout.count("SKIP evaluation") == 5
+    # In process from here on (same composition as the CLI): a rerun skips every evaluation ...
+    for key, value in env.items():
+        monkeypatch.setenv(key, value)
+    monkeypatch.syspath_prepend(str(Path(__file__).parent))
+    monkeypatch.chdir(tmp_path)
+    cells = sweep_cells(None, sweep[1:])
+    assert [TASKS["eval"](c.cfg).action for c in cells] == ["skipped"] * 5
 
-    # Without the cache, eval restores the trained weights and runs the network exactly once more.
+    # ... and without the cache, eval restores the trained weights and runs the network exactly once more.
     (cache,) = (tmp_path / "runs").glob("train/*/raw_outputs/*.pkl")
     cache.unlink()
-    run_cli(["task=eval", "decode.tau=0.4", *TOY], tmp_path, env=env)
+    (cell,) = sweep_cells(None, ["task=eval", "decode.tau=0.4", *TOY])
+    TASKS["eval"](cell.cfg)
     assert len(counter.read_text().splitlines()) == 2 * len(first_pass)
     (fresh,) = [json.loads(p.read_text()) for p in (tmp_path / "runs").glob("train/*/eval/*/final_metrics.json")
                 if json.loads(p.read_text())["config"]["decode"]["tau"] == 0.4]
@@ -44,7 +54,8 @@ def test_threshold_sweep_re_decodes_cached_raw_outputs(tmp_path: Path) -> None:
     assert fresh["metrics"]["bezier"] == same_tau  # restored weights reproduce the trained model's outputs
 
 
-def test_eval_without_a_trained_run_fails_clearly(tmp_path: Path) -> None:
-    proc = run_cli(["task=eval", *TOY], tmp_path, check=False)
-    assert proc.returncode != 0
-    assert "no finished training run to evaluate" in proc.stderr
+def test_eval_without_a_trained_run_fails_clearly(toy_runs: Path) -> None:
+    (cell,) = sweep_cells(None, ["task=eval", *TOY])
+    with pytest.raises(FileNotFoundError, match="no finished training run to evaluate"):
+        TASKS["eval"](cell.cfg)
+    assert not (toy_runs / "train").exists()

@@ -5,12 +5,15 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
 from conftest import TOY, run_cli
 
 import topomask.report as report
 
 
-def test_failed_job_is_reported_and_the_sweep_goes_on(tmp_path: Path) -> None:
+def test_failed_job_is_reported_the_sweep_goes_on_and_a_rerun_retries(
+    tmp_path: Path, toy_runs: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     sweep = ["-m", "split=original,near,farA", "+toy.fail_split=near", *TOY]
     proc = run_cli(sweep, tmp_path)
     log = proc.stdout + proc.stderr
@@ -23,20 +26,17 @@ def test_failed_job_is_reported_and_the_sweep_goes_on(tmp_path: Path) -> None:
     assert "toy failure requested" in json.loads(failed[0].read_text())["error"]
     assert not list(runs.glob("train/*/running.json"))
 
-    rerun = run_cli([a for a in sweep if not a.startswith("+toy.fail_split")], tmp_path)
-    assert "sweep summary: 3 done" in rerun.stdout
-    assert rerun.stdout.count("SKIP training") == 2
-    assert not list(runs.glob("train/*/failed.json"))
-
-
-def test_status_lists_done_failed_and_missing(tmp_path: Path, toy_runs: Path, capsys) -> None:
-    run_cli(["-m", "split=original,near", "+toy.fail_split=near", *TOY], tmp_path)
     code = report.main(["--status", "sweeps=split_wise", "+toy.fail_split=near", *TOY])
     out = capsys.readouterr().out
     assert code == 0
     lines = {line.split()[0]: line for line in out.splitlines() if line.startswith("split=")}
-    assert "done" in lines["split=original"].split()
+    assert "done" in lines["split=original"].split() and "done" in lines["split=farA"].split()
     assert "failed" in lines["split=near"].split() and "toy failure requested" in lines["split=near"]
-    for split in ("farA", "farB", "farC"):
+    for split in ("farB", "farC"):
         assert "missing" in lines[f"split={split}"].split()
-    assert "== split_wise: 1/5 done" in out
+    assert "== split_wise: 2/5 done" in out
+
+    rerun = run_cli([a for a in sweep if not a.startswith("+toy.fail_split")], tmp_path)
+    assert "sweep summary: 3 done" in rerun.stdout
+    assert rerun.stdout.count("SKIP training") == 2
+    assert not list(runs.glob("train/*/failed.json"))
