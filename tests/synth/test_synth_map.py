@@ -139,3 +139,19 @@ def test_sphere_tracing_lands_on_the_terrain(seed, grade, x, y, az, el, gridded)
     ts = np.linspace(0.0, hit * 0.999, 200)
     above = oz + ts * d[2] - t.height(x + ts * d[0], y + ts * d[1])
     assert np.all(above > -0.01)
+
+
+def test_drives_revisit_places_under_other_visits(cities) -> None:
+    """Geographic overlap, as in AV2: many drives start where another started, at another time of day."""
+    from topomask.synth.world import plan_logs
+
+    cfg = make_config("default", seed=0)
+    plans = [p for c in cities for p in plan_logs(cfg, c)]
+    by_place: dict[tuple[int, int], list] = {}
+    for p in plans:
+        by_place.setdefault((p.city, p.lanes[0]), []).append(p)
+    shared = [group for group in by_place.values() if len(group) > 1]
+    assert sum(len(g) for g in shared) >= 0.3 * len(plans)
+    for group in shared:
+        assert len({(p.visit.time_of_day, round(p.visit.sun_azimuth_deg, 3)) for p in group}) == len(group)
+        assert len({p.lanes for p in group}) > 1 or len(group) == 1  # routes diverge after the start

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 #: Bump when the generator's output changes for the same config (invalidates caches).
-GENERATOR_VERSION = "2"
+GENERATOR_VERSION = "3"
 
 #: Three-letter city codes, in the style of AV2's PIT / MIA / ATX / PAO / WDC / DTW.
 CITY_CODES = ("AVN", "BRK", "CDR", "DLM", "EST", "FRN", "GLN", "HRB", "IVR", "JNP", "KLM", "LRS")
@@ -57,7 +57,7 @@ class WorldConfig:
     keyframe_interval_s: float = 0.5
     city_extent_m: float = 440.0
     lane_width_scale: float = 1.0
-    revisit_probability: float = 0.6
+    revisit_probability: float = 0.5
     zone_log_fraction: float = 0.3
     map_crop_radius_m: float = 120.0
     ground_height_margin_m: float = 40.0

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .geometry import arc_length, cubic_bezier, quadratic_bezier, tangents
-from .network import StreetNetwork
+from .network import Street, StreetNetwork
 from .styles import CityStyle
 from .terrain import Terrain
 
@@ -120,7 +120,8 @@ def _departure(net: StreetNetwork, street: int, node: int) -> np.ndarray:
     return d / np.linalg.norm(d)
 
 
-def _half_width(st, w: float) -> float:  # type: ignore[no-untyped-def]
+def _half_width(st: Street, w: float) -> float:
+    """Half the carriageway width (m): half the median plus one direction's lanes."""
     return st.median_m / 2 + st.lanes * w
 
 
@@ -402,7 +403,9 @@ def _connector(p0: np.ndarray, p1: np.ndarray, h0: np.ndarray, h1: np.ndarray, t
     return _lift(cubic_bezier(p0, p0 + k * h0, p1 - k * h1, p1, n), terrain)
 
 
-def _approach_paint(e, style, terrain, rng, crossings, cross_ids, stop_lines) -> None:  # type: ignore[no-untyped-def]
+def _approach_paint(e: dict, style: CityStyle, terrain: Terrain, rng: np.random.Generator,
+                    crossings: dict[int, tuple[np.ndarray, np.ndarray]], cross_ids: _Ids,
+                    stop_lines: list[np.ndarray]) -> None:
     """Pedestrian crossing and stop line on one junction approach."""
     g, half, station = e["geom"], e["half"], e["station"]
     inward = 1.0 if e["at_u"] else -1.0  # direction of increasing distance from the junction, in stations

@@ -114,7 +114,8 @@ def plan_logs(cfg: WorldConfig, city: City) -> list[LogPlan]:
         lanes = None
         for attempt in range(60):
             if starts[intent] and attempt < 10 and rng.uniform() < cfg.revisit_probability:
-                start = starts[intent][int(rng.integers(len(starts[intent])))]
+                places = sorted(set(starts[intent]))  # each earlier place equally likely (no rich-get-richer)
+                start = places[int(rng.integers(len(places)))]
             else:
                 start = int(city.graph.street_ids[int(rng.integers(len(city.graph.street_ids)))])
             lanes = plan_route(city.graph, rng, start, need, polygon if attempt < 50 else None)
