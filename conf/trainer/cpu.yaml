@@ -5,7 +5,7 @@ devices: 1
 num_nodes: 1
 strategy: auto
 precision: 32-true
-max_steps: 300
+max_steps: 200          # the bare run: world + GT + 200 tiny steps + evaluation within 15 min on 2 cores
 max_epochs: -1
 gradient_clip_val: 35.0
 check_val_every_n_epoch: null
