@@ -45,7 +45,7 @@ seed: 0
 hashing:
   train_keys: [data, split, range, sensor, bev, model, attention, matcher, heads, trainer, seed, pipeline]
   # pipeline builders that define what is trained (decoder / evaluator are eval-time)
-  pipeline_keys: [prepare, datamodule, module]
+  pipeline_keys: [fingerprint, prepare, datamodule, module]
   # trainer keys that change where/how fast a run executes, not what it learns
   trainer_exclude: [accelerator, devices, num_nodes, strategy, enable_progress_bar,
                     log_every_n_steps, enable_model_summary, default_root_dir, sync_batchnorm]
@@ -62,6 +62,7 @@ pipeline:
   # config groups the model builders read (owned by the decoder/training and BEV parts); validated
   # to exist before any work starts
   requires: [sensor, bev, model, attention, matcher, heads]
+  fingerprint: {_target_: topomask.harness.stack.fingerprint, _partial_: true}
   prepare: {_target_: topomask.harness.stack.prepare, _partial_: true}
   datamodule: {_target_: topomask.harness.stack.datamodule, _partial_: true}
   module: {_target_: topomask.harness.stack.module, _partial_: true}

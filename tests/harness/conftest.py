@@ -16,7 +16,7 @@ REPO = HERE.parents[1]
 TOY = [
     "pipeline.requires=[]",
     *(f"pipeline.{name}._target_=toy_pipeline.{fn}" for name, fn in [
-        ("prepare", "prepare"), ("datamodule", "datamodule"), ("module", "module"),
+        ("fingerprint", "fingerprint"), ("prepare", "prepare"), ("datamodule", "datamodule"), ("module", "module"),
         ("decoder", "decode"), ("ground_truth", "ground_truth"), ("evaluator", "evaluate"),
     ]),
     "trainer.max_steps=16",

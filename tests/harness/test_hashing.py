@@ -43,3 +43,25 @@ def test_the_same_training_is_shared_between_tables() -> None:
 def test_override_order_and_explicit_defaults_do_not_matter() -> None:
     assert _hashes("split=near", "seed=3")[0] == _hashes("seed=3", "split=near")[0]
     assert _hashes("split=original", "range=r50")[0] == _hashes()[0]
+
+
+def test_a_new_data_version_changes_the_training_hash_and_data_key(toy_runs) -> None:
+    from conftest import TOY
+
+    from topomask.harness.jobs import data_key
+
+    with composer():
+        v1 = compose_cell([*TOY]).cfg
+        v2 = compose_cell([*TOY, "+toy.data_version=2"]).cfg
+    assert train_hash(v1) != train_hash(v2) and data_key(v1) != data_key(v2)
+
+
+def test_the_default_fingerprint_follows_the_synthetic_world_version() -> None:
+    from topomask.harness.stack import fingerprint
+    from topomask.synth import config_hash, make_config
+
+    with composer():
+        cfg = compose_cell([]).cfg
+        other = compose_cell(["data.world_seed=1"]).cfg
+    assert fingerprint(cfg) != fingerprint(other)
+    assert config_hash(make_config("default", seed=0)) != config_hash(make_config("default", seed=1))

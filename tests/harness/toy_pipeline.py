@@ -93,6 +93,10 @@ class ToyModule(pl.LightningModule):
         return torch.optim.SGD(self.parameters(), lr=self.hparams.lr)
 
 
+def fingerprint(cfg: DictConfig) -> str:
+    return f"toy-v1-{_toy(cfg, 'data_version', 1)}"
+
+
 def prepare(cfg: DictConfig) -> dict[str, Any]:
     x_train, _ = _frames(cfg, "train")
     x_val, _ = _frames(cfg, "val")

@@ -2,9 +2,10 @@
 
 A training run is identified by the resolved values of its training-relevant keys only
 (``cfg.hashing.train_keys``, minus the execution-only keys in ``hashing.trainer_exclude`` /
-``hashing.data_exclude``). Decoding, topology mode, output types, loggers, launchers, paths and
-the sweep name are left out, so two tables that need the same training share one run, whatever
-order or file the overrides came from. An eval run is keyed by the training hash plus the
+``hashing.data_exclude``), plus the pipeline's data fingerprint (generator / GT versions).
+Decoding, topology mode, output types, loggers, launchers, paths and the sweep name are left out,
+so two tables that need the same training share one run, whatever order or file the overrides
+came from. An eval run is keyed by the training hash plus the
 eval-time keys (decode, topology, output). DomainBed keys jobs the same way (md5 of sorted args).
 """
 
@@ -15,6 +16,8 @@ import json
 from typing import Any, Final
 
 from omegaconf import DictConfig, OmegaConf
+
+from topomask.harness.pipeline import data_fingerprint
 
 HASH_LENGTH: Final[int] = 16
 EVAL_KEYS: Final[tuple[str, ...]] = ("decode", "topology", "output")
@@ -46,6 +49,9 @@ def training_view(cfg: DictConfig) -> dict[str, Any]:
         if key == "data" and isinstance(value, dict):
             value = {k: v for k, v in value.items() if k not in hashing["data_exclude"]}
         view[key] = value
+    fingerprint = data_fingerprint(cfg)
+    if fingerprint is not None:
+        view["data_fingerprint"] = fingerprint
     return view
 
 

@@ -24,6 +24,7 @@ from pathlib import Path
 from omegaconf import DictConfig
 
 from topomask.harness.hashing import digest, eval_hash, train_hash
+from topomask.harness.pipeline import data_fingerprint
 from topomask.harness.records import FAILED_FILE, RUNNING_FILE, RecordError, read_record
 
 CHECKPOINT_DIR = "checkpoints"
@@ -61,12 +62,14 @@ def eval_dir(cfg: DictConfig, trained_dir: Path) -> Path:
 
 
 def data_key(cfg: DictConfig) -> str:
-    """Identity of the evaluation data (data, split, range): keys the prepare record and raw cache."""
+    """Identity of the evaluation data (data, split, range, data fingerprint): keys the prepare record and
+    the raw cache."""
     from omegaconf import OmegaConf
 
     view = {key: OmegaConf.to_container(cfg[key], resolve=True) for key in ("data", "split", "range") if key in cfg}
     excluded = set(cfg.hashing.data_exclude)
     view["data"] = {k: v for k, v in view.get("data", {}).items() if k not in excluded}
+    view["fingerprint"] = data_fingerprint(cfg)
     return digest(view)
 
 

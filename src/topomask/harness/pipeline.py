@@ -2,6 +2,8 @@
 
 Interface (what each target must accept and return):
 
+* ``fingerprint(cfg) -> str``: identity of the data beyond its config (generator / GT versions);
+  it enters the training hash and the data key.
 * ``prepare(cfg) -> dict``: build or reuse the dataset and its ground truth for ``cfg.data`` /
   ``cfg.split`` / ``cfg.range``; return statistics of the selected split (e.g. ``overlap_5m``,
   ``n_train``, ``n_val``, ``shared_cities``).
@@ -28,7 +30,9 @@ from hydra.errors import InstantiationException
 from hydra.utils import instantiate
 from omegaconf import DictConfig
 
-BUILDERS: Final[tuple[str, ...]] = ("prepare", "datamodule", "module", "decoder", "ground_truth", "evaluator")
+BUILDERS: Final[tuple[str, ...]] = (
+    "fingerprint", "prepare", "datamodule", "module", "decoder", "ground_truth", "evaluator",
+)
 
 
 def builder(cfg: DictConfig, name: str) -> Callable[..., Any]:
@@ -40,3 +44,10 @@ def builder(cfg: DictConfig, name: str) -> Callable[..., Any]:
         return instantiate(node)
     except InstantiationException as err:
         raise ImportError(f"pipeline.{name}: cannot load {node._target_!r} ({err})") from err
+
+
+def data_fingerprint(cfg: DictConfig) -> str | None:
+    """``pipeline.fingerprint(cfg)``, or None when the pipeline has no fingerprint builder."""
+    if "fingerprint" not in cfg.get("pipeline", {}):
+        return None
+    return str(builder(cfg, "fingerprint")(cfg))

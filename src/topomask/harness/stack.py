@@ -87,6 +87,20 @@ def dataset(cfg: DictConfig) -> dict[str, Any]:
     return _dataset_cached(digest(spec), spec_json)
 
 
+def fingerprint(cfg: DictConfig) -> str:
+    """Identity of the data beyond its config: GT generator version and, for the synthetic world,
+    its config hash (which carries the world generator's version). Part of the training and data
+    hashes, so a new world or GT version never reuses runs made on the old one."""
+    from topomask.gt.build import GT_VERSION
+
+    world = None
+    if cfg.data.source == "synth":
+        from topomask.synth import config_hash, make_config
+
+        world = config_hash(make_config(cfg.data.preset, seed=int(cfg.data.world_seed)))
+    return digest({"gt_version": GT_VERSION, "world": world})
+
+
 def prepare(cfg: DictConfig) -> dict[str, Any]:
     """Build / reuse the data; the split statistics (overlap of val with train within 5 m, counts)."""
     built = dataset(cfg)
