@@ -1,5 +1,6 @@
-"""Synthetic-world speed: keyframes per second at the default resolution, and (``--world``) the
-time and disk size of generating the whole default world.
+"""Synthetic-world speed: keyframes per second at the default resolution, the ground ray caster
+against a fixed-step ray-marching baseline (same rays, ratio printed), and (``--world``) the time
+and disk size of generating the whole default world.
 
     .venv/bin/python benchmarks/synth_speed.py [--keyframes 32] [--world] [--workers 2]
 
@@ -18,7 +19,11 @@ import tempfile
 import time
 from pathlib import Path
 
+import numba
 import numpy as np
+
+from topomask.synth.raycast import trace_ground
+from topomask.synth.terrain import terrain_height
 
 
 def bench_keyframes(n: int) -> None:
@@ -48,6 +53,78 @@ def bench_keyframes(n: int) -> None:
     print(f"city build {t1 - t0:.2f} s, texture + scenery {t2 - t1:.2f} s, warm-up {t3 - t2:.2f} s")
     print(f"{n} keyframes in {wall:.2f} s wall / {cpu:.2f} s CPU: {n / wall:.2f} keyframes/s per process "
           f"({n / cpu:.2f} per CPU-second); {size / n / 1e3:.0f} kB per keyframe on disk")
+
+
+@numba.njit(cache=True)
+def _march_fixed(waves, base, ox, oy, oz, dx, dy, dz, tmax, step):  # type: ignore[no-untyped-def]
+    """Baseline: march in fixed ``step`` m steps until below ground, then bisect 20 times."""
+    t = 0.0
+    while t < tmax:
+        t1 = t + step
+        if oz + t1 * dz < terrain_height(waves, base, ox + t1 * dx, oy + t1 * dy):
+            lo, hi = t, t1
+            for _ in range(20):
+                mid = 0.5 * (lo + hi)
+                if oz + mid * dz < terrain_height(waves, base, ox + mid * dx, oy + mid * dy):
+                    hi = mid
+                else:
+                    lo = mid
+            return 0.5 * (lo + hi)
+        t = t1
+    return -1.0
+
+
+@numba.njit(cache=True)
+def _trace_rays(rays, waves, base, lip, hgrid, hmeta, tmax, baseline, step):  # type: ignore[no-untyped-def]
+    out = np.empty(rays.shape[0])
+    for i in range(rays.shape[0]):
+        o0, o1, o2, d0, d1, d2 = rays[i, 0], rays[i, 1], rays[i, 2], rays[i, 3], rays[i, 4], rays[i, 5]
+        if baseline:
+            out[i] = _march_fixed(waves, base, o0, o1, o2, d0, d1, d2, tmax, step)
+        else:
+            out[i] = trace_ground(waves, base, lip, hgrid, hmeta, o0, o1, o2, d0, d1, d2, tmax)
+    return out
+
+
+def bench_tracing() -> None:
+    """Ground hits of every camera pixel of one keyframe in the hilliest city: ours vs fixed 0.25 m steps."""
+    from topomask.synth import make_config
+    from topomask.synth.routes import drive, route_path
+    from topomask.synth.sensors import make_rig
+    from topomask.synth.world import _city, plan_logs
+
+    cfg = make_config("default")
+    city = max((_city(cfg, i) for i in range(cfg.n_cities)), key=lambda c: c.style.max_grade)
+    plan = plan_logs(cfg, city)[0]
+    traj = drive(route_path(city.graph, list(plan.lanes)), city.terrain, 8.0, 8.0, np.arange(4) * 0.5)
+    rays = []
+    for cam in make_rig(cfg.camera.scale, np.random.default_rng(0)):
+        R, o = traj.rotation[1] @ cam.R, traj.rotation[1] @ cam.t + traj.translation[1]
+        v, u = np.mgrid[0 : cam.height, 0 : cam.width]
+        d = np.stack([(u + 0.5 - cam.cx) / cam.fx, (v + 0.5 - cam.cy) / cam.fy, np.ones(u.shape)], -1).reshape(-1, 3)
+        d = d / np.linalg.norm(d, axis=1, keepdims=True) @ R.T
+        rays.append(np.concatenate([np.broadcast_to(o, d.shape), d], axis=1))
+    rays = np.ascontiguousarray(np.concatenate(rays))
+    t = city.terrain
+    hgrid, hmeta = city.height_grid
+    args = (t.waves, t.base_m, t.lipschitz, hgrid, hmeta, 250.0)
+    timings = {}
+    for name, baseline in (("fixed 0.25 m steps + bisection (baseline)", True), ("sphere tracing (ours)", False)):
+        _trace_rays(rays[:10], *args, baseline, 0.25)
+        t0 = time.perf_counter()
+        hits = _trace_rays(rays, *args, baseline, 0.25)
+        timings[name] = (time.perf_counter() - t0, hits)
+    (nb, (tb, hb)), (no, (to, ho)) = timings.items()
+    both = (hb > 0) & (ho > 0)
+    p = rays[both, :3] + ho[both, None] * rays[both, 3:]
+    resid = np.abs(p[:, 2] - t.height(p[:, 0], p[:, 1]))
+    print(f"ground ray casting, {len(rays)} camera rays of one keyframe ({city.code}, max grade "
+          f"{100 * city.style.max_grade:.0f} %): {nb} {1e3 * tb:.1f} ms, {no} {1e3 * to:.1f} ms, "
+          f"speed-up x{tb / to:.1f}")
+    print(f"  {both.sum()} rays hit in both: |t_ours - t_baseline| median {np.median(np.abs(hb - ho)[both]):.4f} m, "
+          f"p99 {np.percentile(np.abs(hb - ho)[both], 99):.4f} m (grazing rays); our hit points lie "
+          f"{1e3 * resid.max():.1f} mm at most from the analytic terrain; hit/miss differ on "
+          f"{int(np.sum((hb > 0) != (ho > 0)))} grazing rays")
 
 
 def _cpu_seconds() -> float:
@@ -88,5 +165,6 @@ if __name__ == "__main__":
     args = ap.parse_args()
     np.seterr(all="ignore")
     bench_keyframes(args.keyframes)
+    bench_tracing()
     if args.world:
         bench_world(args.workers)
