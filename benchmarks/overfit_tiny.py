@@ -1,7 +1,8 @@
 """Overfit check: the tiny TopoMaskV3 trained on 2 synthetic keyframes must fit those keyframes.
 
 End to end on CPU: the ``tiny`` synthetic world (``topomask.synth``) -> OpenLane-V2 ground truth
-(``topomask.gt``, r50, original split) -> the first two training keyframes -> raster targets ->
+(``topomask.gt``, r50, original split) -> the two consecutive training keyframes with the most
+centerlines -> raster targets ->
 ``model=tiny bev=tiny`` trained by a Lightning Trainer on those two frames (batch 2) -> every
 ``--eval-every`` steps the validation scorer decodes the ``mask`` / ``bezier`` / ``fusion`` outputs
 and scores them on the same two frames (GT resampled to 11 points as OpenLane-V2 validation GT).
@@ -17,6 +18,7 @@ Example::
 from __future__ import annotations
 
 import argparse
+import itertools
 import sys
 import time
 from pathlib import Path
@@ -59,6 +61,14 @@ class StopWhenFitted(pl.Callback):
             trainer.should_stop = True
 
 
+def busiest_pair(frames: dict) -> list:
+    """The two consecutive keyframes of one segment with the most centerlines together (ties: first in key order)."""
+    keys = sorted(frames)
+    pairs = [(a, b) for a, b in itertools.pairwise(keys) if a[1] == b[1]]
+    count = lambda k: len(frames[k]["annotation"]["lane_centerline"])  # noqa: E731
+    return list(max(pairs, key=lambda p: count(p[0]) + count(p[1])))
+
+
 def load(group: str, name: str) -> dict:
     return OmegaConf.to_container(OmegaConf.load(CONF_DIR / group / f"{name}.yaml"))
 
@@ -81,7 +91,7 @@ def main() -> int:
     world = generate_world(make_config("tiny", seed=0, workers=1), args.work / "world", progress=False)
     dataset = build_dataset(world, args.work / "gt", "r50", "original", workers=1, progress=False)
     train = read_collection(dataset.collections["train"])
-    keys = sorted(train)[:2]
+    keys = busiest_pair(train)
     frames = {k: train[k] for k in keys}
     gt = {k: subsample_lines(train[k], 20) for k in keys}  # 201 -> 11 points, as validation GT
     print(f"data ready in {time.perf_counter() - t0:.1f} s: frames {keys}, lanes "
