@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 
 from topomask.synth import make_config
 from topomask.synth.city import build_city
+from topomask.synth.lanes import CORNER_TURN_DEG, junction_flags
 from topomask.synth.raycast import trace_ground
 from topomask.synth.terrain import make_terrain
 
@@ -78,6 +79,29 @@ def test_turn_pockets_split_and_intersections_merge(cities) -> None:
             if not lane.is_intersection and sum(lanes[p].is_intersection for p in lane.predecessors) >= 3:
                 merges += 1
     assert splits > 10 and merges > 10
+
+
+def test_corners_are_junctions_and_bends_have_real_radii(cities) -> None:
+    """L-corners are intersections (the GT stops merging there, as on AV2 maps); a plain bend turns
+    at most ``CORNER_TURN_DEG`` with every lane's mean radius above 15 m (``BEND_INNER_RADIUS_M`` is 20 m)."""
+    corners = bends = 0
+    for city in cities:
+        degree = np.array([len(city.network.incident(i)) for i in range(len(city.network.nodes))])
+        flags = junction_flags(city.network)
+        assert flags[degree >= 3].all()
+        corners += int((flags & (degree == 2)).sum())
+        assert len(city.cmap.junction_nodes) == int(flags.sum())
+        for lane in city.cmap.lanes.values():
+            if not lane.connector or lane.is_intersection:
+                continue
+            step = np.diff(city.graph.centres[lane.id][:, :2], axis=0)
+            heading = np.unwrap(np.arctan2(step[:, 1], step[:, 0]))
+            turn = abs(heading[-1] - heading[0])
+            bends += turn > np.radians(5.0)
+            assert turn <= np.radians(CORNER_TURN_DEG + 1.0)
+            if turn > np.radians(5.0):
+                assert np.linalg.norm(step, axis=1).sum() / turn > 15.0  # AV2: p5 23 m, smallest 11 m
+    assert corners >= 6 and bends >= 4
 
 
 def test_terrain_gives_real_grades_and_relief(cities) -> None:

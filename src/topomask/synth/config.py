@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 #: Bump when the generator's output changes for the same config (invalidates caches).
-GENERATOR_VERSION = "3"
+GENERATOR_VERSION = "4"
 
 #: Three-letter city codes, in the style of AV2's PIT / MIA / ATX / PAO / WDC / DTW.
 CITY_CODES = ("AVN", "BRK", "CDR", "DLM", "EST", "FRN", "GLN", "HRB", "IVR", "JNP", "KLM", "LRS")

@@ -6,8 +6,11 @@ every <= 5 m so their z follows the terrain. Arterials with a median get left-tu
 innermost lane splits (two successors) into a pocket that tapers into the median. At every
 junction an intersection connector lane is added for every allowed movement (straight lanes
 mapped by position, so lane-count changes make merges and splits; right turns from the
-rightmost lane, left turns from the pocket or leftmost lane; no U-turns). Bends (2 streets) get
-plain continuation lanes with the street's markings. Drivable areas are one polygon per street
+rightmost lane, left turns from the pocket or leftmost lane; no U-turns). A node where two streets
+meet and turn by more than ``CORNER_TURN_DEG`` is an L-corner junction: its lanes turn by position
+in ``is_intersection`` connectors, as AV2 maps such corners (so the GT does not merge an L-shaped
+centre line). Gentler bends get plain continuation lanes with the street's markings, along an arc
+whose inner carriageway edge has radius ``BEND_INNER_RADIUS_M``. Drivable areas are one polygon per street
 and one per junction (curb fillets at the corners); pedestrian crossings and stop lines sit at
 junction approaches. Mark types and ``left_neighbor_id`` follow AV2 (the innermost lane's left
 neighbour is the opposite lane when they share the centre line).
@@ -28,6 +31,11 @@ from .terrain import Terrain
 MAX_SEGMENT_M = 35.0
 BOUNDARY_SPACING_M = 5.0
 CROSSWALK_WIDTH_M = 3.0
+CORNER_TURN_DEG = 30.0
+"""A two-street node turning more than this is an L-corner junction (``is_intersection`` connectors)."""
+BEND_INNER_RADIUS_M = 20.0
+"""Radius of the inner carriageway edge through a plain bend (AV2 r50 mid-block lines: p5 of the
+minimum centre-line radius 23 m, smallest 11 m)."""
 
 
 @dataclass
@@ -71,7 +79,7 @@ class CityMap:
     stop_lines: list[np.ndarray]  # (2, 2) each
     curbs: list[np.ndarray]  # road edge polylines (P, 2)
     streets: list[StreetFrame]
-    junction_nodes: np.ndarray  # (J, 2) centres of junctions with >= 3 streets
+    junction_nodes: np.ndarray  # (J, 2) centres of junctions: >= 3 streets, or an L-corner (see junction_flags)
 
 
 class _Ids:
@@ -125,20 +133,50 @@ def _half_width(st: Street, w: float) -> float:
     return st.median_m / 2 + st.lanes * w
 
 
+def _gaps(net: StreetNetwork, node: int) -> np.ndarray:
+    """Angles (rad) between the consecutive departure directions of the streets at ``node``."""
+    dirs = np.array([_departure(net, i, node) for i in net.incident(node)])
+    ang = np.sort(np.arctan2(dirs[:, 1], dirs[:, 0]))
+    return np.diff(np.concatenate([ang, [ang[0] + 2 * np.pi]]))
+
+
+def junction_flags(net: StreetNetwork) -> np.ndarray:
+    """(N,) bool: whether each node is mapped as an intersection.
+
+    Nodes where >= 3 streets meet are junctions; so is an L-corner, a node where exactly two
+    streets meet and the road turns by more than ``CORNER_TURN_DEG``. Real AV2 maps have no
+    mid-block lane that turns so much (``benchmarks/lane_shape_stats.py``: r50 mid-block centre
+    lines turn 48.5 degrees at most, none above 60, while intersection lines reach 109): where two
+    streets meet at a corner, the lanes through the corner lie inside an intersection polygon and
+    are ``is_intersection`` lane segments, so OpenLane-V2's one-to-one chain merging stops there
+    instead of joining the two streets into one L-shaped centre line.
+    """
+    degree = np.array([len(net.incident(i)) for i in range(len(net.nodes))])
+    flags = degree >= 3
+    for node in np.flatnonzero(degree == 2):
+        flags[node] = np.pi - min(_gaps(net, node).min(), np.pi) > np.radians(CORNER_TURN_DEG)
+    return flags
+
+
 def node_radii(net: StreetNetwork, w: float) -> np.ndarray:
-    """Distance (m) from each node at which its streets end and junction connectors begin."""
+    """Distance (m) from each node at which its streets end and junction (or bend) connectors begin.
+
+    Junctions (see `junction_flags`) leave room for the widest carriageway at the sharpest angle.
+    A plain bend (two streets turning by ``theta`` <= ``CORNER_TURN_DEG``) ends its streets at the
+    tangent points of a circular arc whose inner carriageway edge has radius
+    ``BEND_INNER_RADIUS_M``: ``(BEND_INNER_RADIUS_M + hmax) tan(theta / 2)`` (the continuation
+    lanes are offsets of that arc), plus 1 m so even a straight node has a short connector.
+    """
     radii = np.zeros(len(net.nodes))
+    junction = junction_flags(net)
     for node in range(len(net.nodes)):
-        inc = net.incident(node)
-        hmax = max(_half_width(net.streets[i], w) for i in inc)
-        dirs = np.array([_departure(net, i, node) for i in inc])
-        ang = np.sort(np.arctan2(dirs[:, 1], dirs[:, 0]))
-        gaps = np.diff(np.concatenate([ang, [ang[0] + 2 * np.pi]]))
-        if len(inc) >= 3:
+        hmax = max(_half_width(net.streets[i], w) for i in net.incident(node))
+        gaps = _gaps(net, node)
+        if junction[node]:
             radii[node] = hmax / max(np.sin(min(gaps.min(), np.pi / 2)), 0.35) + 3.0
         else:
             turn = np.pi - min(gaps.min(), np.pi)
-            radii[node] = 1.0 + hmax * min(1.0, turn / (np.pi / 2))
+            radii[node] = 1.0 + (BEND_INNER_RADIUS_M + hmax) * np.tan(turn / 2)
     return radii
 
 
@@ -151,6 +189,7 @@ def build_city_map(
     area_ids = _Ids((city_index + 1) * 10_000_000 + 5_000_000)
     cross_ids = _Ids((city_index + 1) * 10_000_000 + 8_000_000)
     degree = np.array([len(net.incident(i)) for i in range(len(net.nodes))])
+    junction = junction_flags(net)
     radii = node_radii(net, w)
     lanes: dict[int, Lane] = {}
     areas: dict[int, np.ndarray] = {}
@@ -321,7 +360,7 @@ def build_city_map(
     junctions = []
     for node in range(len(net.nodes)):
         node_ends = ends[node]
-        if degree[node] >= 3:
+        if junction[node]:
             junctions.append(net.nodes[node])
         fed: dict[int, tuple[int, np.ndarray]] = {}  # departure lane -> (a feeding lane, its heading)
         for e_in in node_ends:
@@ -348,14 +387,14 @@ def build_city_map(
             movement += _fill_unserved(e_in, kinds, {m[0] for m in movement})
             for src, dst, h1 in movement:
                 fed.setdefault(dst, (src, e_in["heading_in"]))
-                connect(src, dst, e_in["heading_in"], h1, degree[node] == 2)
+                connect(src, dst, e_in["heading_in"], h1, not junction[node])
         for e_out in node_ends:  # departure lanes no movement reached: split off the neighbouring feed
             out = e_out["out"]
             served = [j for j, lid in enumerate(out) if lid in fed]
             for j, lid in enumerate(out):
                 if lid not in fed and served:
                     src, h0 = fed[out[min(served, key=lambda x: abs(x - j))]]
-                    connect(src, lid, h0, e_out["heading_out"], degree[node] == 2)
+                    connect(src, lid, h0, e_out["heading_out"], not junction[node])
         if degree[node] >= 3:
             for e in node_ends:
                 _approach_paint(e, style, terrain, rng, crossings, cross_ids, stop_lines)

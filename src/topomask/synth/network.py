@@ -2,7 +2,8 @@
 
 A jittered, rotated lattice of nodes is joined to its lattice neighbours; a share of interior
 streets is then removed (keeping the graph connected and every node on >= 2 streets), which
-turns 4-way crossings into T-junctions and bends. ``organic`` styles jitter the nodes strongly
+turns 4-way crossings into T-junctions and two-street nodes (straight on, gentle bends, or
+L-corners, which `lanes.junction_flags` maps as intersections). ``organic`` styles jitter the nodes strongly
 and bend the streets (quadratic Bezier); ``grid`` styles stay nearly straight. Every ``n``-th
 lattice line is an arterial (more lanes, optional median with turn pockets).
 """

@@ -95,7 +95,9 @@ def plan_logs(cfg: WorldConfig, city: City) -> list[LogPlan]:
 
     A share ``zone_log_fraction`` of drives stays inside the val or test zone; every other drive
     is re-planned until it does not lie entirely inside a zone, so the held-out share is the
-    configured one rather than whatever random drives happen to produce.
+    configured one rather than whatever random drives happen to produce. A drive never repeats an
+    earlier drive's lane sequence: a revisit starts at an earlier drive's start lane and leaves it
+    another way (re-planned otherwise).
     """
     rng = np.random.default_rng([cfg.seed, STREAM_PLAN, city.index])
     h = config_hash(cfg)
@@ -106,6 +108,7 @@ def plan_logs(cfg: WorldConfig, city: City) -> list[LogPlan]:
     intents = [intents[i] for i in rng.permutation(n)]
     duration = (cfg.keyframes_per_log - 1) * cfg.keyframe_interval_s
     starts: dict[str, list[int]] = {"val": [], "test": [], "any": []}
+    planned: set[tuple[int, ...]] = set()
     plans = []
     for i, intent in enumerate(intents):
         visit = sample_visit(rng)
@@ -119,6 +122,8 @@ def plan_logs(cfg: WorldConfig, city: City) -> list[LogPlan]:
             else:
                 start = int(city.graph.street_ids[int(rng.integers(len(city.graph.street_ids)))])
             lanes = plan_route(city.graph, rng, start, need, polygon if attempt < 50 else None)
+            if lanes is not None and tuple(lanes) in planned and attempt < 50:
+                lanes = None  # a revisit takes another way from the shared start
             if lanes is not None and intent == "any" and attempt < 50:
                 xy = _trajectory(cfg, city, lanes, visit).translation[:, :2]
                 if any(point_in_polygon(xy, zone).all() for zone in city.zones.values()):
@@ -130,6 +135,7 @@ def plan_logs(cfg: WorldConfig, city: City) -> list[LogPlan]:
         if lanes is None:
             raise RuntimeError(f"city {city.code}: could not plan drive {i}")
         starts[intent].append(lanes[0])
+        planned.add(tuple(lanes))
         t0 = BASE_TIMESTAMP_NS + city.index * 10**13 + i * 10**11 + int(rng.integers(0, 10**9))
         plans.append(LogPlan(city.index, i, log_uuid(h, city.index, i), tuple(lanes), intent, visit, t0,
                              int(rng.integers(10000, 99999))))
