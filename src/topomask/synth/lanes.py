@@ -8,11 +8,12 @@ junction an intersection connector lane is added for every allowed movement (str
 mapped by position, so lane-count changes make merges and splits; right turns from the
 rightmost lane, left turns from the pocket or leftmost lane; no U-turns). A node where two streets
 meet and turn by more than ``CORNER_TURN_DEG`` is an L-corner junction: its lanes turn by position
-in ``is_intersection`` connectors, as AV2 maps such corners (so the GT does not merge an L-shaped
-centre line). Gentler bends get plain continuation lanes with the street's markings, along an arc
-whose inner carriageway edge has radius ``BEND_INNER_RADIUS_M``. Drivable areas are one polygon per street
-and one per junction (curb fillets at the corners); pedestrian crossings and stop lines sit at
-junction approaches. Mark types and ``left_neighbor_id`` follow AV2 (the innermost lane's left
+in ``is_intersection`` connectors (real AV2 r50 mid-block lines never turn by 60 degrees, so
+the GT must not merge an L-shaped centre line). Gentler bends get plain continuation lanes with
+the street's markings, along an arc whose inner carriageway edge has radius
+``BEND_INNER_RADIUS_M``. Drivable areas are one polygon per street and one per junction (curb
+fillets at the corners); pedestrian crossings and stop lines sit at junction approaches
+(``>= 3`` streets). Mark types and ``left_neighbor_id`` follow AV2 (the innermost lane's left
 neighbour is the opposite lane when they share the centre line).
 """
 
@@ -146,10 +147,10 @@ def junction_flags(net: StreetNetwork) -> np.ndarray:
     Nodes where >= 3 streets meet are junctions; so is an L-corner, a node where exactly two
     streets meet and the road turns by more than ``CORNER_TURN_DEG``. Real AV2 maps have no
     mid-block lane that turns so much (``benchmarks/lane_shape_stats.py``: r50 mid-block centre
-    lines turn 48.5 degrees at most, none above 60, while intersection lines reach 109): where two
-    streets meet at a corner, the lanes through the corner lie inside an intersection polygon and
-    are ``is_intersection`` lane segments, so OpenLane-V2's one-to-one chain merging stops there
-    instead of joining the two streets into one L-shaped centre line.
+    lines turn 48.5 degrees at most, none above 60, while intersection lines reach 109), so the
+    corner where two streets meet is mapped like the area where roads meet in AV2: its lanes are
+    ``is_intersection`` segments, and OpenLane-V2's one-to-one chain merging stops there instead
+    of joining the two streets into one L-shaped centre line (which no single polynomial follows).
     """
     degree = np.array([len(net.incident(i)) for i in range(len(net.nodes))])
     flags = degree >= 3
