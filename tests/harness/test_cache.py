@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 
 import pytest
-from conftest import TOY, run_cli, toy_env
+from toy_cli import TOY, run_cli, toy_env
 
 from topomask.harness.sweeps import sweep_cells
 from topomask.harness.tasks import TASKS

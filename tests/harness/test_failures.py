@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 
 import pytest
-from conftest import TOY, run_cli
+from toy_cli import TOY, run_cli
 
 import topomask.report as report
 

@@ -46,7 +46,7 @@ def test_override_order_and_explicit_defaults_do_not_matter() -> None:
 
 
 def test_a_new_data_version_changes_the_training_hash_and_data_key(toy_runs) -> None:
-    from conftest import TOY
+    from toy_cli import TOY
 
     from topomask.harness.jobs import data_key
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 import torch
-from conftest import TOY, run_cli, toy_env
+from toy_cli import TOY, run_cli, toy_env
 
 from topomask.harness.jobs import train_dir
 from topomask.harness.sweeps import sweep_cells

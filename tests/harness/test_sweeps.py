@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from conftest import TOY
+from toy_cli import TOY
 
 import topomask.report as report
 from topomask.harness.sweeps import sweep_cells, sweep_file
@@ -64,7 +64,7 @@ def test_a_table_is_one_run_command_and_one_report_command(tmp_path: Path) -> No
     import subprocess
     import sys
 
-    from conftest import run_cli, toy_env
+    from toy_cli import run_cli, toy_env
 
     proc = run_cli(["sweeps=near_split_comparison", *TOY], tmp_path)  # no -m: the sweep file sets MULTIRUN
     assert "sweep summary: 1 done" in proc.stdout

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from conftest import TOY, run_cli
+from toy_cli import TOY, run_cli
 
 from topomask.harness.sweeps import compose_cell, composer
 from topomask.harness.validate import ConfigError, group_options, validate
