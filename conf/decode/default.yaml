@@ -7,3 +7,6 @@ use_offset: true       # apply the predicted 2D offsets (multiple-proposal ablat
 use_height: true       # apply the predicted heights
 postprocess: p4_arc    # none | p2 | p3 | arc | p3_arc | p4_arc (polynomial order + arc-length resampling)
 num_points: 11         # points per decoded centerline (OpenLane-V2 evaluation copy)
+fit_axis: label        # label (the paper: y=f(x) for up/down, x=f(y) for left/right) | principal (our extension:
+                       # the same fit along the proposals' principal axis; exact on turning lanes, see docs/mask-representation.md)
+z_fallback: 0.0        # ego-frame height (m) of every mask point when use_height=false (the ground plane, as a 2D mask head)

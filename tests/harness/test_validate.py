@@ -70,6 +70,8 @@ def test_missing_optional_group_option_is_caught() -> None:
         ("decode.tau=1.5", r"decode.tau=1.5 must lie in \(0, 1\)"),
         ("decode.proposals=some", r"decode.proposals='some'.*none, single, multiple"),
         ("decode.postprocess=p9", r"decode.postprocess='p9'.*p4_arc"),
+        ("decode.fit_axis=diagonal", r"decode.fit_axis='diagonal'.*label, principal"),
+        ("decode.fit_axis=principal", None),
         ("topology=remapped", None),
         ("data=openlane_v2", r"data.root is required for data=openlane_v2"),
     ],

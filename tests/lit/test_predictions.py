@@ -8,7 +8,7 @@ import torch
 
 from tests.lit.builders import lane_polylines
 from topomask.lit.module import raw_frame_outputs
-from topomask.lit.predictions import frame_predictions, submission
+from topomask.lit.predictions import decode_options, frame_predictions, submission
 from topomask.lit.validation import ValidationScorer
 from topomask.model.bev.presets import TINY_GRID
 from topomask.raster import DecodeOptions, build_targets
@@ -94,3 +94,21 @@ def test_submission_layout() -> None:
     assert {"method", "e2e", "results"} <= set(sub)
     assert all(lane["points"].shape == (11, 3) and 0 <= lane["confidence"] <= 1 for lane in pred["lane_centerline"])
     assert pred["topology_lclc"].shape == (3, 3) and pred["topology_lcte"].shape == (3, 0)
+
+
+def test_decode_config_keys_reach_the_decoder() -> None:
+    """``conf/decode`` keys (fit axis, height fallback, switches) are what the mask path decodes with."""
+    lines = lane_polylines(0)
+    raw = {k: v.numpy() for k, v in raw_frame_outputs(oracle_outputs(lines, np.zeros((3, 3))), [KEY])[KEY].items()}
+    options, use_offset, use_height = decode_options({"tau": 0.5, "fit_axis": "principal", "z_fallback": -1.25,
+                                                      "use_height": False, "postprocess": "p3_arc"})
+    assert (options.fit_axis, options.z_fallback, options.tau, options.degree, options.arc) == ("principal", -1.25,
+                                                                                              0.5, 3, True)
+    assert use_offset and not use_height
+    flat = frame_predictions(raw, TINY_GRID, "mask", options, use_offset, use_height)["lane_centerline"]
+    assert len(flat) == 3 and all(np.allclose(lane["points"][:, 2], -1.25) for lane in flat)
+    paper, default = decode_options({})[0], DecodeOptions()
+    assert (paper.degree, paper.arc, paper.proposal_kind, paper.tau, paper.fit_axis, paper.z_fallback) == (
+        default.degree, default.arc, default.proposal_kind, default.tau, default.fit_axis, default.z_fallback)
+    with pytest.raises(ValueError, match="unknown fit_axis 'diagonal'"):
+        decode_options({"fit_axis": "diagonal"})

@@ -25,7 +25,6 @@ from omegaconf import DictConfig, OmegaConf
 
 from topomask.harness.hashing import digest
 
-NO_OBJECT = 4
 
 
 # ------------------------------------------------------------------ data
@@ -155,51 +154,15 @@ def module(cfg: DictConfig) -> Any:
 # ------------------------------------------------------------------ decode / evaluate
 
 
-def _frame_paths(raw: Mapping[str, Any], output_type: str, decode: Mapping[str, Any], grid: Any) -> tuple:
-    """(points (Q, N, 3) ego metres, valid (Q,)) of one frame for one output type."""
-    from topomask.raster import DecodeOptions, bezier_sample, decode_with_options, denormalize_bezier, fuse
-
-    n = int(decode["num_points"])
-    labels = np.asarray(raw["labels"]).astype(np.int64)
-    bezier = None
-    if output_type in ("bezier", "fusion"):
-        if "beziers" not in raw:
-            raise ValueError(f"output_type={output_type} needs the Bezier head's outputs; the run has none")
-        ctrl = denormalize_bezier(np.asarray(raw["beziers"], dtype=np.float64), grid)
-        bezier = bezier_sample(ctrl, n).astype(np.float32)
-        if output_type == "bezier":
-            return bezier, labels != NO_OBJECT
-    options = DecodeOptions(variant=decode["postprocess"], tau=float(decode["tau"]), proposal=decode["proposals"],
-                            n_points=n)
-    offsets = np.asarray(raw["offsets"], dtype=np.float32) if decode["use_offset"] and "offsets" in raw else None
-    heights = np.asarray(raw["heights"], dtype=np.float32) if decode["use_height"] and "heights" in raw else None
-    masks = np.asarray(raw["masks"], dtype=np.float32)
-    points, valid = decode_with_options(masks, labels, offsets, heights, grid, options)
-    if output_type == "mask":
-        return points, valid
-    assert bezier is not None
-    return fuse(points, bezier, valid), labels != NO_OBJECT
-
-
 def decode(raw: Mapping[Any, Mapping[str, Any]], output_type: str, decode: Mapping[str, Any], cfg: DictConfig) -> dict:
-    """OpenLane-V2 submission ``results`` of every frame for one output type.
+    """OpenLane-V2 submission of every frame for one output type, decoded exactly as validation does
+    (:func:`topomask.lit.predictions.submission`: a query is submitted when its decoded path is valid,
+    with its class confidence; ``topology_lclc`` holds the successor probabilities among the
+    submitted queries)."""
+    from topomask.lit.predictions import decode_options, submission
 
-    A query is submitted when its class is a direction (not no-object) and its path is valid, with
-    its class confidence; ``topology_lclc`` is the topology head's successor probabilities among
-    the submitted queries.
-    """
-    grid = bev_grid(cfg)
-    results = {}
-    for key, frame in raw.items():
-        points, valid = _frame_paths(frame, output_type, decode, grid)
-        keep = np.flatnonzero(np.asarray(valid))
-        scores = np.asarray(frame["scores"], dtype=np.float64)
-        topology = np.asarray(frame["topology"], dtype=np.float64)[np.ix_(keep, keep)]
-        lanes = [{"id": int(i), "points": np.asarray(points[q], dtype=np.float32), "confidence": float(scores[q])}
-                 for i, q in enumerate(keep)]
-        results[key] = {"predictions": {"lane_centerline": lanes, "traffic_element": [],
-                                        "topology_lclc": topology, "topology_lcte": np.zeros((len(keep), 0))}}
-    return {"method": "topomask", "results": results}
+    options, use_offset, use_height = decode_options(decode)
+    return submission(raw, bev_grid(cfg), output_type, options, use_offset, use_height)
 
 
 def evaluate(gt: Any, pred: Any, topology: str) -> dict[str, Any]:

@@ -22,6 +22,7 @@ OUTPUT_TYPES: Final[tuple[str, ...]] = ("bezier", "mask", "fusion")
 TOPOLOGY_MODES: Final[tuple[str, ...]] = ("v1.1", "remapped", "fixed")
 PROPOSALS: Final[tuple[str, ...]] = ("none", "single", "multiple")
 POSTPROCESS: Final[tuple[str, ...]] = ("none", "p2", "p3", "arc", "p3_arc", "p4_arc")
+FIT_AXES: Final[tuple[str, ...]] = ("label", "principal")
 REPRESENTATIONS: Final[tuple[str, ...]] = ("centerline", "lane_divider")
 # Config groups each task needs. The groups the model builders read are listed in
 # `pipeline.requires`; they are `optional` in run.yaml, so their absence is caught here instead of
@@ -101,6 +102,7 @@ def validate(cfg: DictConfig, choices: Mapping[str, str | None]) -> None:
         _check_in("topology.modes[]", mode, TOPOLOGY_MODES)
     _check_in("decode.proposals", cfg.decode.proposals, PROPOSALS)
     _check_in("decode.postprocess", cfg.decode.postprocess, POSTPROCESS)
+    _check_in("decode.fit_axis", cfg.decode.get("fit_axis", "label"), FIT_AXES)
     if not 0.0 < float(cfg.decode.tau) < 1.0:
         raise ConfigError(f"decode.tau={cfg.decode.tau!r} must lie in (0, 1)")
     if task == "train":

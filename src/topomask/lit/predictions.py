@@ -26,11 +26,12 @@ NO_OBJECT = 4
 
 
 def decode_options(decode: Mapping[str, Any]) -> tuple[DecodeOptions, bool, bool]:
-    """``conf/decode`` keys (``tau, proposals, postprocess, num_points, use_offset, use_height``) ->
-    ``(DecodeOptions, use_offset, use_height)``."""
+    """``conf/decode`` keys (``tau, proposals, postprocess, num_points, fit_axis, z_fallback, use_offset,
+    use_height``; missing keys take the paper's defaults) -> ``(DecodeOptions, use_offset, use_height)``."""
     options = DecodeOptions(variant=str(decode.get("postprocess", "p4_arc")), tau=float(decode.get("tau", 0.95)),
                             proposal=str(decode.get("proposals", "multiple")),
-                            n_points=int(decode.get("num_points", 11)))
+                            n_points=int(decode.get("num_points", 11)), fit_axis=str(decode.get("fit_axis", "label")),
+                            z_fallback=float(decode.get("z_fallback", 0.0)))
     return options, bool(decode.get("use_offset", True)), bool(decode.get("use_height", True))
 
 
