@@ -2,7 +2,7 @@
 
 End to end on CPU: the ``tiny`` synthetic world (``topomask.synth``) -> OpenLane-V2 ground truth
 (``topomask.gt``, r50, original split) -> the two consecutive training keyframes with the most
-centerlines -> raster targets ->
+centerlines among those with at most ``--max-lanes`` (12) each -> raster targets ->
 ``model=tiny bev=tiny`` trained by a Lightning Trainer on those two frames (batch 2) -> every
 ``--eval-every`` steps the validation scorer decodes the ``mask`` / ``bezier`` / ``fusion`` outputs
 and scores them on the same two frames (GT resampled to 11 points as OpenLane-V2 validation GT).
@@ -61,11 +61,14 @@ class StopWhenFitted(pl.Callback):
             trainer.should_stop = True
 
 
-def busiest_pair(frames: dict) -> list:
-    """The two consecutive keyframes of one segment with the most centerlines together (ties: first in key order)."""
-    keys = sorted(frames)
-    pairs = [(a, b) for a, b in itertools.pairwise(keys) if a[1] == b[1]]
+def busiest_pair(frames: dict, max_lanes: int) -> list:
+    """The two consecutive keyframes of one segment with the most centerlines together, each with at most
+    ``max_lanes`` (fewer than the model's queries, so every lane can be matched; ties: first in key order)."""
     count = lambda k: len(frames[k]["annotation"]["lane_centerline"])  # noqa: E731
+    keys = sorted(frames)
+    pairs = [(a, b) for a, b in itertools.pairwise(keys) if a[1] == b[1] and max(count(a), count(b)) <= max_lanes]
+    if not pairs:
+        raise ValueError(f"no two consecutive keyframes with at most {max_lanes} centerlines each")
     return list(max(pairs, key=lambda p: count(p[0]) + count(p[1])))
 
 
@@ -85,13 +88,15 @@ def main() -> int:
     parser.add_argument("--ols", type=float, default=0.8)
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--max-lanes", type=int, default=12,
+                        help="centerlines per keyframe at most (the tiny preset has 20 queries)")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     t0 = time.perf_counter()
     world = generate_world(make_config("tiny", seed=0, workers=1), args.work / "world", progress=False)
     dataset = build_dataset(world, args.work / "gt", "r50", "original", workers=1, progress=False)
     train = read_collection(dataset.collections["train"])
-    keys = busiest_pair(train)
+    keys = busiest_pair(train, args.max_lanes)
     frames = {k: train[k] for k in keys}
     gt = {k: subsample_lines(train[k], 20) for k in keys}  # 201 -> 11 points, as validation GT
     print(f"data ready in {time.perf_counter() - t0:.1f} s: frames {keys}, lanes "
