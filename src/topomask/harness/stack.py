@@ -25,8 +25,6 @@ from omegaconf import DictConfig, OmegaConf
 
 from topomask.harness.hashing import digest
 
-
-
 # ------------------------------------------------------------------ data
 
 
