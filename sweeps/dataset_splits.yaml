@@ -19,6 +19,7 @@ report:
   where: {metric: [overlap_5m, n_train, n_val]}
   order: {split: [original, near, farA, farB, farC], metric: [overlap_5m, n_train, n_val]}
   scale: {n_train: 1.0, n_val: 1.0}
+  decimals: {n_train: 0, n_val: 0}
   labels: {split: Dataset Split, original: Original, near: Near, farA: FarA, farB: FarB, farC: FarC,
            overlap_5m: Geo. Overlap (%), n_train: Train keyframes, n_val: Val keyframes}
   highlight: {best: null, second: null}

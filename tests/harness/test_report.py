@@ -106,3 +106,16 @@ def test_missing_cells_fail_unless_partial(toy_runs: Path, tmp_path: Path, capsy
     report.build_table("split_wise", [], out, allow_partial=True)
     md = (out / "split_wise.md").read_text()
     assert "| Bezier | **43.4** | **27.8** | **22.2** | -- | **27.8** |" in md
+
+
+def test_counts_show_the_decimals_their_spec_asks_for() -> None:
+    from topomask.harness.render import to_latex, to_markdown
+    from topomask.harness.tables import TableSpec
+
+    spec = TableSpec(name="t", caption="c", rows=("split",), columns=("metric",), scale={"n_val": 1.0},
+                     decimals={"n_val": 0}, highlight={"best": None, "second": None})
+    columns = pd.Index(["overlap_5m", "n_val"], name="metric")
+    mean = pd.DataFrame([[36.16, 224.0]], index=pd.Index(["original"], name="split"), columns=columns)
+    std = pd.DataFrame([[float("nan")] * 2], index=mean.index, columns=columns)
+    assert "original & 36.2 & 224 \\\\" in to_latex(spec, mean, std)
+    assert "| original | 36.2 | 224 |" in to_markdown(spec, mean, std)

@@ -49,13 +49,19 @@ def _latex_label(spec: TableSpec, value: Any) -> str:
     return LATEX_LABELS.get(key, _escape(key))
 
 
-def _fmt(mean: float, std: float, latex: bool) -> str:
+def _fmt(mean: float, std: float, latex: bool, decimals: int = DECIMALS) -> str:
     if mean is None or (isinstance(mean, float) and math.isnan(mean)):
         return MISSING
-    text = f"{mean:.{DECIMALS}f}"
+    text = f"{mean:.{decimals}f}"
     if std is not None and not (isinstance(std, float) and math.isnan(std)):
-        text += (" $\\pm$ " if latex else " ± ") + f"{std:.{DECIMALS}f}"
+        text += (" $\\pm$ " if latex else " ± ") + f"{std:.{decimals}f}"
     return text
+
+
+def _column_decimals(spec: TableSpec, mean: pd.DataFrame) -> list[int]:
+    """Digits shown per column (``spec.decimals`` of the column's metric)."""
+    metric_of = _column_metric(spec, mean)
+    return [spec.metric_decimals(metric_of(column)) for column in mean.columns]
 
 
 def ranks(spec: TableSpec, mean: pd.DataFrame) -> pd.DataFrame:
@@ -119,8 +125,10 @@ def _quoted_rows(spec: TableSpec, columns: pd.Index) -> list[tuple[str, list[str
 def to_latex(spec: TableSpec, mean: pd.DataFrame, std: pd.DataFrame) -> str:
     """A booktabs ``tabular``: best / second per column styled by ``spec.highlight``."""
     rank = ranks(spec, mean)
+    digits = _column_decimals(spec, mean)
     body = pd.DataFrame(
-        [[_fmt(mean.iat[i, j], std.iat[i, j], latex=True) for j in range(mean.shape[1])] for i in range(len(mean))],
+        [[_fmt(mean.iat[i, j], std.iat[i, j], latex=True, decimals=digits[j]) for j in range(mean.shape[1])]
+         for i in range(len(mean))],
         columns=_latex_columns(spec, mean.columns),
     )
     body.index = _row_labels(spec, mean.index, latex=True)
@@ -190,6 +198,7 @@ def footnotes(spec: TableSpec) -> list[str]:
 def to_markdown(spec: TableSpec, mean: pd.DataFrame, std: pd.DataFrame) -> str:
     """A GitHub Markdown table: **best**, <u>second</u>, quoted rows marked †."""
     rank = ranks(spec, mean)
+    digits = _column_decimals(spec, mean)
     columns = [" / ".join(spec.label(v) for v in (c if isinstance(c, tuple) else (c,))) for c in mean.columns]
     header = _row_header(spec, latex=False)
     lines = [f"**{spec.caption}**" + (f" (paper: `{spec.paper_label}`)" if spec.paper_label else ""), ""]
@@ -198,7 +207,7 @@ def to_markdown(spec: TableSpec, mean: pd.DataFrame, std: pd.DataFrame) -> str:
     for i, label in enumerate(_row_labels(spec, mean.index, latex=False)):
         cells = []
         for j in range(mean.shape[1]):
-            text = _fmt(mean.iat[i, j], std.iat[i, j], latex=False)
+            text = _fmt(mean.iat[i, j], std.iat[i, j], latex=False, decimals=digits[j])
             r = rank.iat[i, j]
             if r == 1 and spec.highlight.get("best"):
                 text = f"**{text}**"
@@ -219,30 +228,44 @@ def to_csv(agg: pd.DataFrame) -> str:
 
 
 def bar_chart(spec: TableSpec, mean: pd.DataFrame, std: pd.DataFrame, path: Path) -> Path:
-    """Grouped bars: one group per column, one bar per measured row, std as error bars."""
+    """Grouped bars: one group per column, one bar per measured row, std as error bars.
+
+    Columns whose metrics have different scales (e.g. percentages next to keyframe counts) get one
+    panel each with its own y axis, labelled by the scale.
+    """
+    import textwrap
+
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    columns = [" / ".join(spec.label(v) for v in (c if isinstance(c, tuple) else (c,))) for c in mean.columns]
+    metric_of = _column_metric(spec, mean)
+    scales = [spec.metric_scale(metric_of(c)) for c in mean.columns]
+    panels = [[j for j, s in enumerate(scales) if s == scale] for scale in dict.fromkeys(scales)]
+    names = [" / ".join(spec.label(v) for v in (c if isinstance(c, tuple) else (c,))) for c in mean.columns]
     rows = _row_labels(spec, mean.index, latex=False)
     width = 0.8 / max(len(rows), 1)
-    x = np.arange(len(columns))
-    rotate = len(columns) > 5 or max(len(c) for c in columns) > 12
-    label_room = 0.07 * max(len(c) for c in columns) if rotate else 0.3
-    fig, ax = plt.subplots(figsize=(max(4.0, 1.1 * len(columns) + 2), 3.0 + label_room))
-    for i, label in enumerate(rows):
-        values = mean.iloc[i].to_numpy(dtype=float)
-        errors = np.nan_to_num(std.iloc[i].to_numpy(dtype=float))
-        ax.bar(x + (i - (len(rows) - 1) / 2) * width, np.nan_to_num(values), width,
-               yerr=errors if errors.any() else None, label=label, capsize=2)
-    ax.set_xticks(x, columns, rotation=30 if rotate else 0, ha="right" if rotate else "center")
-    ax.set_ylabel("score (x100)")
-    ax.set_title(spec.caption, fontsize=9)
-    ax.legend(fontsize=7, ncols=min(len(rows), 4), loc="lower left", bbox_to_anchor=(0.0, 1.08), frameon=False)
-    ax.grid(axis="y", alpha=0.3)
-    fig.tight_layout()
+    rotate = len(names) > 5 or max(len(c) for c in names) > 12
+    label_room = 0.07 * max(len(c) for c in names) if rotate else 0.3
+    fig, axes = plt.subplots(1, len(panels), squeeze=False, width_ratios=[len(p) for p in panels],
+                             figsize=(max(4.0, 1.1 * len(names) + 2 * len(panels)), 3.2 + label_room))
+    for ax, columns in zip(axes[0], panels):
+        x = np.arange(len(columns))
+        for i, label in enumerate(rows):
+            values = mean.iloc[i, columns].to_numpy(dtype=float)
+            errors = np.nan_to_num(std.iloc[i, columns].to_numpy(dtype=float))
+            ax.bar(x + (i - (len(rows) - 1) / 2) * width, np.nan_to_num(values), width,
+                   yerr=errors if errors.any() else None, label=label, capsize=2)
+        ax.set_xticks(x, [names[j] for j in columns], rotation=30 if rotate else 0, ha="right" if rotate else "center")
+        scale = scales[columns[0]]
+        ax.set_ylabel("score (x100)" if scale == 100.0 else ("value" if scale == 1.0 else f"value (x{scale:g})"))
+        ax.grid(axis="y", alpha=0.3)
+    fig.suptitle(textwrap.fill(spec.caption, 80), fontsize=9)
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, fontsize=7, ncols=min(len(rows), 5), loc="upper center", bbox_to_anchor=(0.5, 0.93),
+               frameon=False)
+    fig.tight_layout(rect=(0, 0, 1, 0.86))
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -42,6 +42,7 @@ class TableSpec:
         order / labels: display order per field (``order["<f1>/<f2>"]`` orders multi-field rows by
             their joined values) and display labels per value.
         scale: ``{metric: factor}``; metrics default to x100 (fractions -> percent).
+        decimals: ``{metric: digits}`` shown; metrics default to one decimal (counts: 0).
         highlight: ``best`` / ``second`` LaTeX commands (null to skip), ranked per column.
         group_rows_by: rank within groups of rows sharing these fields (e.g. split, range).
         lower_is_better: metrics where lower wins.
@@ -62,6 +63,7 @@ class TableSpec:
     order: Mapping[str, Sequence[Any]] = field(default_factory=dict)
     labels: Mapping[str, str] = field(default_factory=dict)
     scale: Mapping[str, float] = field(default_factory=dict)
+    decimals: Mapping[str, int] = field(default_factory=dict)
     highlight: Mapping[str, str | None] = field(default_factory=lambda: {"best": "textbf", "second": "underline"})
     group_rows_by: tuple[str, ...] = ()
     lower_is_better: tuple[str, ...] = ()
@@ -90,6 +92,9 @@ class TableSpec:
 
     def metric_scale(self, metric: str) -> float:
         return float(self.scale.get(metric, 100.0))
+
+    def metric_decimals(self, metric: Any) -> int:
+        return int(self.decimals.get(str(metric), 1))
 
 
 def cell_fields(spec: TableSpec, cell: Cell) -> dict[str, Any]:
