@@ -115,6 +115,47 @@ def time_ours(gt: dict, pred: dict, workers: int, repeats: int = 3) -> tuple[flo
     return best_wall, best_cpu, metrics
 
 
+_CASE: tuple[dict, dict] = ({}, {})
+"""The (GT, submission) the forked processes of :func:`parallel_ceiling` inherit (nothing is pickled)."""
+
+
+def _frames_subset(tokens: list) -> float:
+    """Seconds to evaluate the frames ``tokens`` of :data:`_CASE` alone, nothing returned (no pooling, no IPC)."""
+    from topomask.metrics.evaluator import evaluate_frame, load_inputs
+
+    gt, pred = _CASE
+    start = time.perf_counter()
+    inputs = load_inputs({t: gt[t] for t in tokens}, {t: pred["results"][t] for t in tokens})
+    for i, t in enumerate(tokens):
+        evaluate_frame(i, inputs.gt_frame(t), inputs.pred_frame(t), ("v1.1",))
+    return time.perf_counter() - start
+
+
+def parallel_ceiling(gt: dict, pred: dict, repeats: int = 2) -> float:
+    """Best speed-up of the per-frame work itself on two cores: the two halves of the frames one after
+    the other against both at once in two forked processes, with no result transfer and no pooling.
+    This bounds what ``--workers 2`` can reach on this machine."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    global _CASE
+    _CASE = (gt, pred)
+    tokens = list(gt)
+    halves = [tokens[0::2], tokens[1::2]]
+    best = 0.0
+    for _ in range(repeats):
+        start = time.perf_counter()
+        for half in halves:
+            _frames_subset(half)
+        serial = time.perf_counter() - start
+        with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("fork")) as pool:
+            start = time.perf_counter()
+            list(pool.map(_frames_subset, halves))
+            both = time.perf_counter() - start
+        best = max(best, serial / both)
+    return best
+
+
 def peak_heap_mb(n_frames: int) -> float:
     from topomask.metrics import evaluate
 
@@ -158,6 +199,7 @@ def main() -> None:
         ours_s, ours_cpu, ours = time_ours(gt, pred, 1)
         ours2_s, _, ours2 = time_ours(gt, pred, 2)
         assert ours2 == ours, "workers changed the result"
+        ceiling = parallel_ceiling(gt, pred)
         start = time.perf_counter()
         from topomask.metrics import evaluate
 
@@ -167,6 +209,8 @@ def main() -> None:
         print(f"topomask, 1 process : {ours_s:7.2f} s wall, {ours_cpu:.2f} s CPU  "
               f"({1000 * ours_s / args.frames:.2f} ms/frame, all metrics; {with_load_s:.2f} s with pickle loading)")
         print(f"topomask, 2 workers : {ours2_s:7.2f} s  (scaling x{ours_s / ours2_s:.2f} on {os.cpu_count()} cores)")
+        print(f"ceiling on this machine: the per-frame work alone, two halves at once in two processes, "
+              f"x{ceiling:.2f}")
         if not args.skip_devkit:
             dk = run_devkit(python, gt_path, pred_path)
             devkit_s = dk["evaluate_s"] + dk["det_l_ch_s"]

@@ -126,3 +126,20 @@ def test_workers_give_identical_results() -> None:
         noisy = [lane + rs.normal(0, 0.5, lane.shape).astype(np.float32) for lane in lanes]
         pred[token] = pred_frame(noisy, rs.uniform(0, 1, 6), rs.uniform(0, 1, (6, 6)))
     assert evaluate_modes(gt, pred, workers=2) == evaluate_modes(gt, pred, workers=1)
+
+
+def test_workers_keep_the_serial_tie_order_across_frames() -> None:
+    """Confidences on a 0.25 grid tie across frames; the AP ranks the frames' concatenation, so the
+    blocks the workers pool must come back in GT order for the tie order (and the score) to stay."""
+    rs = np.random.RandomState(1)
+    gt, pred = {}, {}
+    for f in range(40):
+        lanes = [straight_lane(3.0 * k - 10) for k in range(5)]
+        token = ("val", "00002", str(f))
+        gt[token] = gt_frame(lanes, rs.randint(0, 2, (5, 5)))
+        noisy = [lane + rs.normal(0, 1.2, lane.shape).astype(np.float32) for lane in lanes]
+        pred[token] = pred_frame(noisy, rs.randint(1, 4, 5) / 4.0, rs.randint(0, 5, (5, 5)) / 4.0)
+    serial = evaluate_modes(gt, pred, workers=1)
+    assert 0.0 < serial["v1.1"]["DET_l"] < 1.0
+    for workers in (2, 3):
+        assert evaluate_modes(gt, pred, workers=workers) == serial

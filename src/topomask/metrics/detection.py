@@ -76,13 +76,33 @@ class RankedDetections:
         self.confidence.append(np.asarray(confidences, dtype=np.float64))
         self.n_gt += n_gt
 
-    def average_precision(self) -> np.float32:
-        """The devkit's ``_AP``: global ranking, float32 PR curve, 11-point interpolated AP."""
+    def compact(self) -> None:
+        """Concatenate the per-frame arrays into one (order kept)."""
+        if len(self.true_positive) > 1:
+            self.true_positive = [np.concatenate(self.true_positive)]
+            self.confidence = [np.concatenate(self.confidence)]
+
+    def extend(self, other: RankedDetections) -> None:
+        """Append the frames of ``other`` after this one's."""
+        self.true_positive.extend(other.true_positive)
+        self.confidence.extend(other.confidence)
+        self.n_gt += other.n_gt
+
+    def ranking(self) -> np.ndarray:
+        """The devkit's global ranking of the pooled predictions (``argsort(-confidence)``)."""
+        confidences = np.concatenate(self.confidence) if self.confidence else np.zeros(0)
+        return argsort_descending(confidences)
+
+    def average_precision(self, ranking: np.ndarray | None = None) -> np.float32:
+        """The devkit's ``_AP``: global ranking, float32 PR curve, 11-point interpolated AP.
+
+        ``ranking``: :meth:`ranking` when already known (thresholds that pool the same predictions
+        share it: the lane confidences are the same at every DET_l / DET_l_ch threshold).
+        """
         tp_flags = np.concatenate(self.true_positive) if self.true_positive else np.zeros(0, bool)
         if tp_flags.size == 0 and self.n_gt == 0:
             return np.float32(1)
-        confidences = np.concatenate(self.confidence) if self.confidence else np.zeros(0)
-        tp_flags = tp_flags[argsort_descending(confidences)]
+        tp_flags = tp_flags[self.ranking() if ranking is None else ranking]
         return eleven_point_ap(tp_flags, self.n_gt)
 
 

@@ -16,10 +16,11 @@ ordered as on the official servers, independent of the installed NumPy.
 
 from __future__ import annotations
 
+import itertools
 import math
 import multiprocessing
 import os
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from typing import Any
@@ -125,9 +126,30 @@ class _Accumulator:
         self.has_traffic_gt |= r.has_traffic_gt
         self.frames += 1
 
+    def compact(self) -> _Accumulator:
+        """Concatenate the per-frame arrays (same order), so a worker returns a few arrays, not thousands."""
+        for ranked in (*self.frechet, *self.chamfer, *self.traffic):
+            ranked.compact()
+        for pooled in (self.lclc, self.lcte):
+            for m in self.modes:
+                pooled[m] = [np.concatenate(pooled[m])] if pooled[m] else []
+        return self
+
+    def merge(self, other: _Accumulator) -> None:
+        """Append ``other`` (the frames that follow this one's, in GT order): identical to adding them."""
+        for mine, theirs in zip((*self.frechet, *self.chamfer, *self.traffic),
+                                (*other.frechet, *other.chamfer, *other.traffic)):
+            mine.extend(theirs)
+        for m in self.modes:
+            self.lclc[m].extend(other.lclc[m])
+            self.lcte[m].extend(other.lcte[m])
+        self.has_traffic_gt |= other.has_traffic_gt
+        self.frames += other.frames
+
     def results(self) -> dict[str, dict[str, Any]]:
-        det_l_per = [ranked.average_precision() for ranked in self.frechet]
-        det_ch_per = [ranked.average_precision() for ranked in self.chamfer]
+        lane_ranking = self.frechet[0].ranking()  # every lane threshold pools the same confidences
+        det_l_per = [ranked.average_precision(lane_ranking) for ranked in self.frechet]
+        det_ch_per = [ranked.average_precision(lane_ranking) for ranked in self.chamfer]
         det_l = float(np.asarray(det_l_per, dtype=np.float32).mean())
         det_l_ch = float(np.asarray(det_ch_per, dtype=np.float32).mean())
         det_t = float(np.asarray([r.average_precision() for r in self.traffic], dtype=np.float32).mean())
@@ -161,26 +183,32 @@ def _mean_or_zero(chunks: list[np.ndarray]) -> float:
 _WORKER_INPUTS: Inputs | None = None
 
 
-def _evaluate_chunk(args: tuple[list[tuple[int, Any]], tuple[str, ...]]) -> list[FrameResult]:
-    chunk, modes = args
+def _evaluate_block(args: tuple[list[Any], tuple[str, ...]]) -> _Accumulator:
+    """A worker's job: a contiguous block of frames pooled into one compact partial accumulator."""
+    block, modes = args
     assert _WORKER_INPUTS is not None
-    return [evaluate_frame(i, _WORKER_INPUTS.gt_frame(t), _WORKER_INPUTS.pred_frame(t), modes) for i, t in chunk]
+    acc = _Accumulator(modes)
+    for i, t in enumerate(block):
+        acc.add(evaluate_frame(i, _WORKER_INPUTS.gt_frame(t), _WORKER_INPUTS.pred_frame(t), modes))
+    return acc.compact()
 
 
-def _frame_results(inputs: Inputs, modes: tuple[str, ...], workers: int) -> Iterable[FrameResult]:
-    tokens = list(enumerate(inputs.gt.keys()))
-    if workers <= 1 or len(tokens) < 2 * workers:
-        for i, token in tokens:
-            yield evaluate_frame(i, inputs.gt_frame(token), inputs.pred_frame(token), modes)
-        return
+def _partial_results(inputs: Inputs, modes: tuple[str, ...], workers: int) -> Iterator[_Accumulator]:
+    """Partial accumulators of consecutive frame blocks, in GT-dict order, from ``workers`` processes.
+
+    The frames are cut into ``8 * workers`` contiguous blocks, evaluated in forked processes that
+    inherit the inputs (nothing is pickled on the way in) and pooled there, so only a few arrays per
+    block come back; merging the blocks in order gives exactly the serial result, ties included (the
+    AP ranks the concatenation).
+    """
+    tokens = list(inputs.gt.keys())
     global _WORKER_INPUTS
     _WORKER_INPUTS = inputs
-    n_chunks = workers * 8
-    chunks = [tokens[k::n_chunks] for k in range(n_chunks)]
+    bounds = np.linspace(0, len(tokens), 8 * workers + 1).astype(int)
+    blocks = [tokens[a:b] for a, b in itertools.pairwise(bounds) if b > a]
     try:
         with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork")) as pool:
-            for results in pool.map(_evaluate_chunk, [(c, modes) for c in chunks]):
-                yield from results
+            yield from pool.map(_evaluate_block, [(block, modes) for block in blocks])
     finally:
         _WORKER_INPUTS = None
 
@@ -214,17 +242,23 @@ def evaluate_modes(
     if workers > 1 and multiprocessing.get_start_method(allow_none=True) not in (None, "fork"):
         workers = 1 if os.name != "posix" else workers
     acc = _Accumulator(modes)
-    results: list[FrameResult | None] = [None] * len(inputs.gt)
-    iterator = _frame_results(inputs, modes, workers)
+    bar = None
     if progress:
         from tqdm import tqdm
 
-        iterator = tqdm(iterator, total=len(results), desc="evaluating frames", unit="frame", delay=1.0)
-    for r in iterator:
-        results[r.index] = r
-    for r in results:
-        assert r is not None
-        acc.add(r)
+        bar = tqdm(total=len(inputs.gt), desc="evaluating frames", unit="frame", delay=1.0)
+    if workers > 1 and len(inputs.gt) >= 2 * workers:
+        for partial in _partial_results(inputs, modes, workers):
+            acc.merge(partial)
+            if bar is not None:
+                bar.update(partial.frames)
+    else:
+        for i, token in enumerate(inputs.gt):
+            acc.add(evaluate_frame(i, inputs.gt_frame(token), inputs.pred_frame(token), modes))
+            if bar is not None:
+                bar.update(1)
+    if bar is not None:
+        bar.close()
     return acc.results()
 
 
