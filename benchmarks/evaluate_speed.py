@@ -126,8 +126,8 @@ def _frames_subset(tokens: list) -> float:
     gt, pred = _CASE
     start = time.perf_counter()
     inputs = load_inputs({t: gt[t] for t in tokens}, {t: pred["results"][t] for t in tokens})
-    for i, t in enumerate(tokens):
-        evaluate_frame(i, inputs.gt_frame(t), inputs.pred_frame(t), ("v1.1",))
+    for t in tokens:
+        evaluate_frame(inputs.gt_frame(t), inputs.pred_frame(t), ("v1.1",))
     return time.perf_counter() - start
 
 

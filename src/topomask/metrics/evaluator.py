@@ -26,6 +26,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from tqdm import tqdm
 
 from topomask.metrics.detection import RankedDetections, match_frame
 from topomask.metrics.distances import iou_distance_matrix, lane_distance_matrices
@@ -45,7 +46,6 @@ class FrameResult:
     """What one frame contributes to the dataset-level metrics.
 
     Attributes:
-        index: position of the frame in GT-dict order.
         n_gt_lanes: number of GT lanes.
         lane_confidence: (P,) prediction confidences.
         frechet_match / chamfer_match: per threshold, (P,) matched GT index or -1.
@@ -54,7 +54,6 @@ class FrameResult:
         lclc_aps / lcte_aps: per mode, per-vertex APs of this frame over the three Fréchet thresholds.
     """
 
-    index: int
     n_gt_lanes: int
     lane_confidence: np.ndarray
     frechet_match: list[np.ndarray]
@@ -65,7 +64,7 @@ class FrameResult:
     lcte_aps: dict[str, np.ndarray]
 
 
-def evaluate_frame(index: int, gt: Frame, pred: Frame, modes: Sequence[str]) -> FrameResult:
+def evaluate_frame(gt: Frame, pred: Frame, modes: Sequence[str]) -> FrameResult:
     """Measure one frame: distances, per-threshold matches and per-vertex topology APs."""
     chamfer, frechet = lane_distance_matrices(gt.lanes, pred.lanes)
     n_gt = len(gt.lanes)
@@ -96,7 +95,7 @@ def evaluate_frame(index: int, gt: Frame, pred: Frame, modes: Sequence[str]) -> 
                     lcte.append(vertex_aps(gt.topology_lcte, lcte_scores, lane_inverse, te_inverse, mode))
         lclc_aps[name] = np.concatenate(lclc) if lclc else np.zeros(0)
         lcte_aps[name] = np.concatenate(lcte) if lcte else np.zeros(0)
-    return FrameResult(index, n_gt, pred.lane_confidence, frechet_match, chamfer_match, traffic,
+    return FrameResult(n_gt, pred.lane_confidence, frechet_match, chamfer_match, traffic,
                        bool(len(gt.traffic_boxes)), lclc_aps, lcte_aps)
 
 
@@ -188,8 +187,8 @@ def _evaluate_block(args: tuple[list[Any], tuple[str, ...]]) -> _Accumulator:
     block, modes = args
     assert _WORKER_INPUTS is not None
     acc = _Accumulator(modes)
-    for i, t in enumerate(block):
-        acc.add(evaluate_frame(i, _WORKER_INPUTS.gt_frame(t), _WORKER_INPUTS.pred_frame(t), modes))
+    for t in block:
+        acc.add(evaluate_frame(_WORKER_INPUTS.gt_frame(t), _WORKER_INPUTS.pred_frame(t), modes))
     return acc.compact()
 
 
@@ -242,23 +241,15 @@ def evaluate_modes(
     if workers > 1 and multiprocessing.get_start_method(allow_none=True) not in (None, "fork"):
         workers = 1 if os.name != "posix" else workers
     acc = _Accumulator(modes)
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(inputs.gt), desc="evaluating frames", unit="frame", delay=1.0)
-    if workers > 1 and len(inputs.gt) >= 2 * workers:
-        for partial in _partial_results(inputs, modes, workers):
-            acc.merge(partial)
-            if bar is not None:
+    with tqdm(total=len(inputs.gt), desc="evaluating frames", unit="frame", delay=1.0, disable=not progress) as bar:
+        if workers > 1 and len(inputs.gt) >= 2 * workers:
+            for partial in _partial_results(inputs, modes, workers):
+                acc.merge(partial)
                 bar.update(partial.frames)
-    else:
-        for i, token in enumerate(inputs.gt):
-            acc.add(evaluate_frame(i, inputs.gt_frame(token), inputs.pred_frame(token), modes))
-            if bar is not None:
+        else:
+            for token in inputs.gt:
+                acc.add(evaluate_frame(inputs.gt_frame(token), inputs.pred_frame(token), modes))
                 bar.update(1)
-    if bar is not None:
-        bar.close()
     return acc.results()
 
 
