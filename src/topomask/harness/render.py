@@ -65,8 +65,9 @@ def _column_decimals(spec: TableSpec, mean: pd.DataFrame) -> list[int]:
 
 
 def ranks(spec: TableSpec, mean: pd.DataFrame) -> pd.DataFrame:
-    """Dense rank (1 = best) per column, within row groups, on rounded values; NaN stays NaN."""
-    rounded = mean.astype(float).round(DECIMALS)
+    """Dense rank (1 = best) per column, within row groups, on the values as shown (rounded to the
+    column's decimals); NaN stays NaN."""
+    rounded = mean.astype(float).round(dict(zip(mean.columns, _column_decimals(spec, mean))))
     metric_of = _column_metric(spec, mean)
     out = pd.DataFrame(np.nan, index=mean.index, columns=mean.columns)
     if spec.group_rows_by:
