@@ -12,7 +12,7 @@ the targets were not reached.
 
 Example::
 
-    python benchmarks/overfit_tiny.py --work /tmp/overfit --max-steps 1500
+    python benchmarks/overfit_tiny.py --work .cache/overfit_tiny --max-steps 1500
 """
 
 from __future__ import annotations

@@ -3,11 +3,11 @@
 ``av2`` is not a dependency (it pins opencv-python, which clashes with opencv-python-headless). To run
 these, make a side venv that sees the project's packages and add only av2::
 
-    python3 -m venv /tmp/av2venv
-    PTH=/tmp/av2venv/lib/python3.11/site-packages/main.pth
+    python3 -m venv .cache/av2-venv
+    PTH=.cache/av2-venv/lib/python3.11/site-packages/main.pth
     .venv/bin/python -c "import site; print(site.getsitepackages()[0])" > $PTH && echo "$PWD/src" >> $PTH
-    /tmp/av2venv/bin/pip install --no-deps av2==0.3.6 && /tmp/av2venv/bin/pip install universal-pathlib
-    /tmp/av2venv/bin/python -m pytest tests/av2/test_av2_crosscheck.py
+    .cache/av2-venv/bin/pip install --no-deps av2==0.3.6 && .cache/av2-venv/bin/pip install universal-pathlib
+    .cache/av2-venv/bin/python -m pytest tests/av2/test_av2_crosscheck.py
 """
 
 from __future__ import annotations

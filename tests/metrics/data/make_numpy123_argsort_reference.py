@@ -1,8 +1,8 @@
 """Regenerate ``numpy123_argsort.npz``: NumPy 1.23.5's ``np.argsort`` (quicksort and heapsort) on tie-heavy arrays.
 
 Run it with a Python whose NumPy is 1.23.x (the official OpenLane-V2 devkit's pin), e.g. a side venv:
-``python -m venv /tmp/np123 && /tmp/np123/bin/pip install numpy==1.23.5 &&
-/tmp/np123/bin/python tests/metrics/data/make_numpy123_argsort_reference.py``.
+``python -m venv .cache/np123-venv && .cache/np123-venv/bin/pip install numpy==1.23.5 &&
+.cache/np123-venv/bin/python tests/metrics/data/make_numpy123_argsort_reference.py``.
 The inputs are rebuilt from ``numpy.random.RandomState`` (stable across NumPy versions) by
 ``reference_arrays`` in ``tests/metrics/test_argsort.py``, so only the permutations are stored.
 """
