@@ -7,19 +7,36 @@ fixed random batch: seven ring cameras with random images of ``--image-hw`` and 
 of ``--lanes`` synthetic lanes. It prints s/step, it/s, peak memory (CPU: process max RSS; CUDA:
 ``torch.cuda.max_memory_allocated``) and the BDA / MA ratios.
 
+``--profile`` instead splits the tiny step (BDA, ml1m, all heads, batch 2, 2 threads) into parts,
+forward and backward separately (see :func:`staged_step`), and times the data path on the tiny synthetic
+world; it prints Markdown tables. Its columns: ``--baseline REV`` (the code of git revision ``REV``,
+exported with ``git archive`` and imported in the child), the working tree, and the working tree with the
+``--set`` overrides, each at every ``--precision``. A child that crashes is reported with its traceback
+and the script exits non-zero.
+
 Examples::
 
     python benchmarks/train_step.py                                   # tiny + paper, CPU, batch 2 / 1
     python benchmarks/train_step.py --presets paper --device cuda --precision bf16 --batch 8 \\
         --image-hw 736 1024                                           # the paper's setting on a GPU
+    python benchmarks/train_step.py --profile --baseline 30a74a0 --precision fp32 bf16 \\
+        --set model.decoder.num_queries=40                            # per-part table, before / after
 """
+
 
 from __future__ import annotations
 
 import argparse
 import multiprocessing as mp
+import os
+import queue as queue_lib
 import resource
+import subprocess
+import sys
+import tempfile
 import time
+import traceback
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -29,10 +46,12 @@ from topomask.harness.resolvers import CONF_DIR
 from topomask.lit.factory import module_from_config
 from topomask.lit.optim import build_optimizer
 from topomask.model.bev.presets import PRESETS, RING_CAMERAS
+from topomask.model.decoder import stack_predictions
 from topomask.model.targets import LaneTargets
 from topomask.raster import build_targets
 
 YAWS_DEG = (0, 45, -45, 135, -135, 90, -90)
+PRECISIONS = {"fp32": None, "bf16": torch.bfloat16, "fp16": torch.float16}
 
 
 def rig(batch: int, image_hw: tuple[int, int]) -> tuple[torch.Tensor, torch.Tensor]:
@@ -72,7 +91,8 @@ def config(preset: str, attention: str) -> dict:
             "sensor": {"use_lidar": False}}
 
 
-def run_cell(preset: str, attention: str, args: argparse.Namespace, queue: mp.Queue) -> None:
+def run_cell(spec: dict, args: argparse.Namespace) -> dict:
+    preset, attention = spec["preset"], spec["attention"]
     torch.manual_seed(0)
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -85,7 +105,7 @@ def run_cell(preset: str, attention: str, args: argparse.Namespace, queue: mp.Qu
              "intrinsics": intrinsics.to(device), "cam_to_ego": cam_to_ego.to(device), "lidar": None,
              "targets": [lanes(args.lanes, grid).to(device) for _ in range(batch_size)]}
     optimizer = build_optimizer(module.bev_encoder, module.decoder, module.optim)
-    dtype = {"fp32": None, "bf16": torch.bfloat16, "fp16": torch.float16}[args.precision]
+    dtype = PRECISIONS[spec["precision"]]
 
     def step() -> None:
         with torch.autocast(device.type, dtype=dtype or torch.float32, enabled=dtype is not None):
@@ -113,8 +133,330 @@ def run_cell(preset: str, attention: str, args: argparse.Namespace, queue: mp.Qu
         peak = torch.cuda.max_memory_allocated() / 2**30
     else:
         peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20  # kB -> GiB (Linux)
-    queue.put({"preset": preset, "attention": attention, "batch": batch_size, "s_per_step": seconds,
-               "peak_gib": peak, "grid": f"{grid.height}x{grid.width}"})
+    return {"preset": preset, "attention": attention, "batch": batch_size, "s_per_step": seconds,
+               "peak_gib": peak, "grid": f"{grid.height}x{grid.width}"}
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# --profile: where one step goes, per part
+
+
+PARTS = ("input checks", "backbone (ResNet-18 + FPN)", "lift + voxel pooling", "BEV collapse + neck",
+         "pixel decoder", "transformer decoder + heads + topology", "matcher", "losses (criterion - matcher)")
+FORWARD_PARTS = PARTS[1:6]
+
+
+def apply_overrides(cfg: dict, overrides: list[str]) -> dict:
+    """``key=value`` overrides (OmegaConf dotlist, values YAML-parsed) on the composed-config subset.
+
+    ``bev.<field>`` (other than ``bev.preset``) becomes a :func:`topomask.model.bev.build_encoder` override.
+    """
+    if not overrides:
+        return cfg
+    dotlist = []
+    for item in overrides:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise SystemExit(f"--set expects key=value, got {item!r}")
+        if key.startswith("bev.") and key != "bev.preset" and not key.startswith("bev.overrides."):
+            key = "bev.overrides." + key[len("bev."):]
+        dotlist.append(f"{key}={value}")
+    merged = OmegaConf.merge(OmegaConf.create(cfg), OmegaConf.from_dotlist(dotlist))
+    return OmegaConf.to_container(merged, resolve=True)
+
+
+def _leaves(tree):
+    """Tensors that carry a gradient in a nest of dicts / lists / tuples."""
+    if isinstance(tree, torch.Tensor):
+        return [tree] if tree.requires_grad else []
+    if isinstance(tree, dict):
+        tree = list(tree.values())
+    if isinstance(tree, (list, tuple)):
+        return [leaf for item in tree for leaf in _leaves(item)]
+    return []
+
+
+def _cut(tree):
+    """The same nest with every grad-carrying tensor detached into a fresh leaf (a graph boundary)."""
+    if isinstance(tree, torch.Tensor):
+        return tree.detach().requires_grad_() if tree.requires_grad else tree
+    if isinstance(tree, dict):
+        return {k: _cut(v) for k, v in tree.items()}
+    if isinstance(tree, (list, tuple)):
+        return type(tree)(_cut(v) for v in tree)
+    return tree
+
+
+def staged_step(module, batch, optimizer, autocast, times: dict[str, float]) -> float:
+    """One optimisation step run part by part, each part's graph cut off from the next one's.
+
+    Forward times come from perf_counter around each part; backward times from running
+    ``torch.autograd.backward`` of one part's outputs with the gradients the next part left on its cut
+    leaves, last part first (so each backward is timed alone; the parameter gradients equal the unstaged
+    step's up to summation order).
+    """
+    enc, dec, crit = module.bev_encoder, module.decoder, module.criterion
+    stages = []  # (name, outputs, cut inputs)
+
+    def timed(name, fn):
+        start = time.perf_counter()
+        value = fn()
+        times[name] = times.get(name, 0.0) + time.perf_counter() - start
+        return value
+
+    images, intrinsics, cam_to_ego = batch["images"], batch["intrinsics"], batch["cam_to_ego"]
+    b, n, _, height, width = images.shape
+    with autocast():
+        timed("input checks", lambda: enc._validate(images, intrinsics, cam_to_ego, batch.get("lidar")))
+        pv = timed("backbone (ResNet-18 + FPN)",
+                   lambda: enc.backbone((images.flatten(0, 1) - enc.pixel_mean) / enc.pixel_std)[enc.lift_stride])
+        pv_in = _cut(pv)
+        stages.append(("backbone (ResNet-18 + FPN)", pv, pv_in))
+
+        def lift_pool():
+            depth, context = enc.lift(pv_in)
+            h, w = depth.shape[-2:]
+            return enc.splat(depth.view(b, n, -1, h, w), context.view(b, n, -1, h, w), intrinsics, cam_to_ego,
+                             (height, width))
+
+        voxels = timed("lift + voxel pooling", lift_pool)
+        voxels_in = _cut(voxels)
+        stages.append(("lift + voxel pooling", voxels, voxels_in))
+        bev = timed("BEV collapse + neck", lambda: enc.neck(enc.collapse(voxels_in.flatten(1, 2))))
+        bev_in = _cut(bev)
+        stages.append(("BEV collapse + neck", bev, bev_in))
+        pix = timed("pixel decoder", lambda: dec.pixel_decoder(list(bev_in)))
+        pix_in = _cut(pix)
+        stages.append(("pixel decoder", pix, pix_in))
+
+        def transformer():
+            predictions, queries = dec.decoder(*pix_in)
+            out = stack_predictions(predictions)
+            out["pred_topology"] = dec.topology(queries)
+            return out
+
+        outputs = timed("transformer decoder + heads + topology", transformer)
+        outputs_in = _cut(outputs)
+        stages.append(("transformer decoder + heads + topology", outputs, outputs_in))
+        matcher = crit.matcher
+        matcher_time = times.get("matcher", 0.0)
+        original_forward = matcher.forward
+
+        def timed_matcher(*args, **kwargs):
+            return timed("matcher", lambda: original_forward(*args, **kwargs))
+
+        matcher.forward = timed_matcher
+        try:
+            losses = timed("losses (criterion - matcher)", lambda: crit(outputs_in, batch["targets"]))
+        finally:
+            del matcher.forward
+        times["losses (criterion - matcher)"] -= times["matcher"] - matcher_time
+    optimizer.zero_grad(set_to_none=True)
+    timed("losses (criterion - matcher) bwd", lambda: losses["loss"].backward())
+    for name, out, cut in reversed(stages):
+        pairs = [(o, c.grad) for o, c in zip(_leaves(out), _leaves(cut)) if c.grad is not None]
+        timed(name + " bwd", lambda pairs=pairs: torch.autograd.backward([o for o, _ in pairs],
+                                                                       [g for _, g in pairs]))
+    timed("clip + optimizer step", lambda: (torch.nn.utils.clip_grad_norm_(module.parameters(), 35.0),
+                                            optimizer.step()))
+    return float(losses["loss"])
+
+
+def profile_cell(spec: dict, args: argparse.Namespace) -> dict:
+    """Median time per part over ``args.steps`` staged steps, plus the unstaged full step."""
+    torch.manual_seed(0)
+    torch.set_num_threads(args.threads or 2)
+    cfg = apply_overrides(config("tiny", "bda"), spec["overrides"])
+    module = module_from_config(cfg)
+    grid = module.bev_encoder.grid
+    intrinsics, cam_to_ego = rig(args.batch or 2, tuple(args.image_hw))
+    batch = {"images": torch.rand(args.batch or 2, len(RING_CAMERAS), 3, *args.image_hw),
+             "intrinsics": intrinsics, "cam_to_ego": cam_to_ego, "lidar": None,
+             "targets": [lanes(args.lanes, grid) for _ in range(args.batch or 2)]}
+    optimizer = build_optimizer(module.bev_encoder, module.decoder, module.optim)
+    dtype = PRECISIONS[spec["precision"]]
+
+    def autocast():
+        return torch.autocast("cpu", dtype=dtype or torch.bfloat16, enabled=dtype is not None)
+
+    def full_step() -> None:
+        with autocast():
+            _, losses = module.compute_losses(batch)
+        optimizer.zero_grad(set_to_none=True)
+        losses["loss"].backward()
+        torch.nn.utils.clip_grad_norm_(module.parameters(), 35.0)
+        optimizer.step()
+
+    for _ in range(args.warmup):
+        staged_step(module, batch, optimizer, autocast, {})
+    samples: dict[str, list[float]] = {}
+    full = []
+    for _ in range(args.steps):  # staged and full steps interleaved, so load drifts hit both
+        times: dict[str, float] = {}
+        staged_step(module, batch, optimizer, autocast, times)
+        for key, value in times.items():
+            samples.setdefault(key, []).append(value)
+        start = time.perf_counter()
+        full_step()
+        full.append(time.perf_counter() - start)
+    row = {key: float(np.median(values)) for key, values in samples.items()}
+    row["full step (unstaged)"] = float(np.median(full))
+    return row
+
+
+def data_path_profile(args: argparse.Namespace) -> list[tuple[str, float]]:
+    """Per-sample times of the training data path on the tiny synthetic world (generated in a temp folder)."""
+    import tempfile
+
+    import cv2
+
+    from topomask.av2 import read_lidar_sweep
+    from topomask.gt import build_dataset
+    from topomask.lit.datamodule import OpenLaneV2Dataset, collate
+    from topomask.model.bev import IMAGE_PREPROCESS
+    from topomask.model.bev.presets import TINY_GRID
+    from topomask.synth import generate_world, make_config
+
+    torch.set_num_threads(args.threads or 2)
+    with tempfile.TemporaryDirectory() as tmp:
+        root = generate_world(make_config("tiny", seed=3, workers=1), f"{tmp}/world", progress=False)
+        result = build_dataset(root, f"{tmp}/gt", workers=1, progress=False)
+        from topomask.gt.formats import read_collection
+
+        frames = read_collection(result.collections["train"])
+        preprocess = IMAGE_PREPROCESS["tiny"]
+        dataset = OpenLaneV2Dataset(frames, result.data_root, TINY_GRID, preprocess, use_lidar=True)
+        keys = dataset.keys
+        totals = {"JPEG decode (7 cameras)": 0.0, "BGR->RGB + preprocess (7 cameras)": 0.0,
+                  "LiDAR read": 0.0, "targets (build_targets + LaneTargets)": 0.0}
+        for key in keys:
+            images, lidar = dataset._paths(key)
+            for cam, path in images.items():
+                start = time.perf_counter()
+                bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+                mid = time.perf_counter()
+                K = np.asarray(frames[key]["sensor"][cam]["intrinsic"]["K"])
+                preprocess(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), K, cam)
+                totals["JPEG decode (7 cameras)"] += mid - start
+                totals["BGR->RGB + preprocess (7 cameras)"] += time.perf_counter() - mid
+            start = time.perf_counter()
+            read_lidar_sweep(lidar)
+            totals["LiDAR read"] += time.perf_counter() - start
+            start = time.perf_counter()
+            dataset.targets(key)
+            totals["targets (build_targets + LaneTargets)"] += time.perf_counter() - start
+        rows = [(name, value / len(keys)) for name, value in totals.items()]
+        for use_lidar in (False, True):
+            dataset.use_lidar = use_lidar
+            start = time.perf_counter()
+            samples = [dataset[i] for i in range(len(dataset))]
+            rows.append((f"__getitem__ ({'with' if use_lidar else 'no'} LiDAR)",
+                         (time.perf_counter() - start) / len(dataset)))
+        start = time.perf_counter()
+        for i in range(0, len(samples) - 1, 2):
+            collate(samples[i:i + 2])
+        rows.append(("collate (batch 2), per sample", (time.perf_counter() - start) / len(samples)))
+        rows.append((f"({len(keys)} frames, sensor=camera uses no LiDAR)", float("nan")))
+    return rows
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# child processes
+
+
+def _child(fn_name: str, spec: dict, args: argparse.Namespace, queue: mp.Queue) -> None:
+    """Run ``fn_name(spec, args)`` and put ``{"ok": result}`` or ``{"error": traceback}`` on ``queue``."""
+    try:
+        import topomask
+
+        result = globals()[fn_name](spec, args)
+        queue.put({"ok": result, "topomask": str(Path(topomask.__file__).parent)})
+    except BaseException:  # everything goes back to the parent
+        queue.put({"error": traceback.format_exc()})
+
+
+def run_child(fn_name: str, spec: dict, args: argparse.Namespace, src: str | None = None,
+              poll_s: float = 1.0) -> dict:
+    """``fn_name(spec, args)`` in a fresh spawned process (importing ``topomask`` from ``src`` if given).
+
+    Returns the child's ``{"ok": ...}`` or ``{"error": message}``; a child that dies without reporting
+    (segfault, OOM kill) gives its exit code instead of blocking forever.
+    """
+    ctx = mp.get_context("spawn")
+    queue = ctx.Queue()
+    proc = ctx.Process(target=_child, args=(fn_name, spec, args, queue))
+    old = os.environ.get("PYTHONPATH")
+    if src is not None:
+        os.environ["PYTHONPATH"] = src + (os.pathsep + old if old else "")
+    try:
+        proc.start()
+    finally:
+        if src is not None:
+            if old is None:
+                os.environ.pop("PYTHONPATH")
+            else:
+                os.environ["PYTHONPATH"] = old
+    result = None
+    while result is None:
+        try:
+            result = queue.get(timeout=poll_s)
+        except queue_lib.Empty:
+            if not proc.is_alive():
+                try:
+                    result = queue.get(timeout=poll_s)
+                except queue_lib.Empty:
+                    result = {"error": f"child process died without a result (exit code {proc.exitcode})"}
+    proc.join()
+    return result
+
+
+def export_revision(rev: str, out: str) -> str:
+    """``src/`` and ``conf/`` of git revision ``rev`` under ``out`` (``git archive``); returns ``out/src``."""
+    repo = Path(__file__).resolve().parents[1]
+    archive = subprocess.run(["git", "-C", str(repo), "archive", rev, "src", "conf"], check=True,
+                             capture_output=True).stdout
+    subprocess.run(["tar", "-x", "-C", out], input=archive, check=True)
+    return str(Path(out) / "src")
+
+
+def print_profile(columns: list[tuple[str, dict]], data_rows: list[tuple[str, float]] | None) -> None:
+    """The per-part Markdown table (ms per step, median), ratios against the first column."""
+    def cell(row: dict | None, key: str) -> float:
+        return float("nan") if row is None else row.get(key, float("nan"))
+
+    keys = []
+    for part in PARTS:
+        keys.append((f"{part} fwd" if part in FORWARD_PARTS else part, part))
+        if part in FORWARD_PARTS or part.startswith("losses"):
+            keys.append((f"{part} bwd", f"{part} bwd"))
+    keys.append(("clip + optimizer step", "clip + optimizer step"))
+    conv = {"backbone (ResNet-18 + FPN)", "BEV collapse + neck"}
+    conv_key = "convolution parts (backbone, collapse + neck; fwd + bwd)"
+    names = [k for _, k in keys]
+    for _, row in columns:
+        if row is not None:
+            row["sum of parts"] = sum(row.get(k, 0.0) for k in names)
+            row[conv_key] = sum(row.get(k, 0.0) for k in names if k.removesuffix(" bwd") in conv)
+            row["everything else"] = row["sum of parts"] - row[conv_key]
+    keys += [("**sum of parts**", "sum of parts"),
+             (conv_key, conv_key),
+             ("**everything else**", "everything else"), ("full step (unstaged)", "full step (unstaged)")]
+    base = columns[0][1]
+    header = "| part (ms / step) | " + " | ".join(label for label, _ in columns)
+    header += "".join(f" | {label} / {columns[0][0]}" for label, _ in columns[1:]) + " |"
+    print(header)
+    print("|" + "---|" * (1 + len(columns) + len(columns) - 1))
+    for label, key in keys:
+        values = [cell(row, key) for _, row in columns]
+        line = f"| {label} | " + " | ".join(f"{1000 * v:.1f}" for v in values)
+        line += "".join(f" | {v / cell(base, key):.2f}" if cell(base, key) > 0 else " | -" for v in values[1:])
+        print(line + " |")
+    if data_rows:
+        print()
+        print("| data path, per sample | ms |")
+        print("|---|---|")
+        for label, value in data_rows:
+            print(f"| {label} | {'' if value != value else f'{1000 * value:.2f}'} |")
 
 
 def main() -> None:
@@ -122,35 +464,103 @@ def main() -> None:
     parser.add_argument("--presets", nargs="+", default=["tiny", "paper"], choices=sorted(PRESETS))
     parser.add_argument("--attention", nargs="+", default=["ma", "bda"], choices=["ma", "bda"])
     parser.add_argument("--device", default="cpu")
-    parser.add_argument("--precision", default="fp32", choices=["fp32", "bf16", "fp16"])
+    parser.add_argument("--precision", nargs="+", default=["fp32"], choices=sorted(PRECISIONS),
+                        help="one cell / column per precision (autocast dtype; fp32 = no autocast)")
     parser.add_argument("--batch", type=int, default=None, help="default: 2 for tiny, 1 for paper")
     parser.add_argument("--image-hw", type=int, nargs=2, default=[96, 128], help="network-input image size")
     parser.add_argument("--lanes", type=int, default=20)
-    parser.add_argument("--steps", type=int, default=3)
-    parser.add_argument("--warmup", type=int, default=1)
-    parser.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
+    parser.add_argument("--steps", type=int, default=None, help="timed steps (default 3; --profile: 8)")
+    parser.add_argument("--warmup", type=int, default=None, help="untimed steps (default 1; --profile: 2)")
+    parser.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's; --profile: 2)")
+    parser.add_argument("--profile", action="store_true", help="per-part table of the tiny BDA step + data path")
+    parser.add_argument("--baseline", default=None, metavar="REV",
+                        help="--profile: also time git revision REV's code (first column, ratios against it)")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                        help="config override (model.*, bev.*, matcher.*, heads.*), repeatable; with --profile "
+                             "an extra column, otherwise applied to every cell")
+    parser.add_argument("--no-data", action="store_true", help="--profile: skip the data-path table")
     args = parser.parse_args()
-    ctx = mp.get_context("spawn")
-    rows = []
-    for preset in args.presets:
-        for attention in args.attention:
-            queue = ctx.Queue()
-            proc = ctx.Process(target=run_cell, args=(preset, attention, args, queue))
-            proc.start()
-            row = queue.get()
-            proc.join()
-            rows.append(row)
-            print(f"{preset:6s} {attention:4s} batch {row['batch']} grid {row['grid']}: "
-                  f"{row['s_per_step']:.3f} s/step ({1 / row['s_per_step']:.2f} it/s), "
-                  f"peak {row['peak_gib']:.2f} GiB", flush=True)
-    print(f"device {args.device}, precision {args.precision}, images {args.image_hw[0]}x{args.image_hw[1]}, "
+    if args.profile:
+        args.steps, args.warmup = args.steps or 8, 2 if args.warmup is None else args.warmup
+        sys.exit(profile_main(args))
+    args.steps, args.warmup = args.steps or 3, 1 if args.warmup is None else args.warmup
+    rows, failed = [], False
+    for precision in args.precision:
+        for preset in args.presets:
+            for attention in args.attention:
+                spec = {"preset": preset, "attention": attention, "precision": precision,
+                        "overrides": args.overrides}
+                result = run_child("run_cell", spec, args)
+                if "error" in result:
+                    failed = True
+                    print(f"{preset:6s} {attention:4s} {precision}: FAILED\n{result['error']}", file=sys.stderr,
+                          flush=True)
+                    continue
+                row = result["ok"] | {"precision": precision}
+                rows.append(row)
+                print(f"{preset:6s} {attention:4s} {precision} batch {row['batch']} grid {row['grid']}: "
+                      f"{row['s_per_step']:.3f} s/step ({1 / row['s_per_step']:.2f} it/s), "
+                      f"peak {row['peak_gib']:.2f} GiB", flush=True)
+    print(f"device {args.device}, images {args.image_hw[0]}x{args.image_hw[1]}, "
           f"{torch.get_num_threads()} torch threads in the parent")
-    for preset in args.presets:
-        cells = {r["attention"]: r for r in rows if r["preset"] == preset}
-        if {"ma", "bda"} <= set(cells):
-            ma, bda = cells["ma"], cells["bda"]
-            print(f"{preset}: BDA / MA time {bda['s_per_step'] / ma['s_per_step']:.2f}, "
-                  f"memory {bda['peak_gib'] / ma['peak_gib']:.2f}")
+    for precision in args.precision:
+        for preset in args.presets:
+            cells = {r["attention"]: r for r in rows if r["preset"] == preset and r["precision"] == precision}
+            if {"ma", "bda"} <= set(cells):
+                ma, bda = cells["ma"], cells["bda"]
+                print(f"{preset} {precision}: BDA / MA time {bda['s_per_step'] / ma['s_per_step']:.2f}, "
+                      f"memory {bda['peak_gib'] / ma['peak_gib']:.2f}")
+    if len(args.precision) > 1:
+        first = args.precision[0]
+        for r in rows:
+            ref = [q for q in rows if q["preset"] == r["preset"] and q["attention"] == r["attention"]
+                   and q["precision"] == first]
+            if r["precision"] != first and ref:
+                print(f"{r['preset']} {r['attention']}: {r['precision']} / {first} time "
+                      f"{r['s_per_step'] / ref[0]['s_per_step']:.2f}")
+    sys.exit(1 if failed else 0)
+
+
+def profile_main(args: argparse.Namespace) -> int:
+    failed = False
+    with tempfile.TemporaryDirectory() as tmp:
+        sources: list[tuple[str, str | None, list[str]]] = []
+        if args.baseline:
+            sources.append((f"before ({args.baseline})", export_revision(args.baseline, tmp), []))
+        sources.append(("after", None, []))
+        if args.overrides:
+            sources.append(("after + --set", None, args.overrides))
+        columns = []
+        for precision in args.precision:
+            for label, src, overrides in sources:
+                result = run_child("profile_cell", {"precision": precision, "overrides": overrides}, args, src)
+                name = f"{label} {precision}"
+                if "error" in result:
+                    failed = True
+                    print(f"{name}: FAILED\n{result['error']}", file=sys.stderr, flush=True)
+                    columns.append((name, None))
+                else:
+                    print(f"{name}: topomask from {result['topomask']}", file=sys.stderr, flush=True)
+                    columns.append((name, result["ok"]))
+    data_rows = None
+    if not args.no_data:
+        result = run_child("data_path_child", {}, args)
+        if "error" in result:
+            failed = True
+            print(f"data path: FAILED\n{result['error']}", file=sys.stderr, flush=True)
+        else:
+            data_rows = result["ok"]
+    print(f"\ntiny preset, BDA, ml1m, all heads, batch {args.batch or 2}, images {args.image_hw[0]}x"
+          f"{args.image_hw[1]}, {args.lanes} lanes, {args.threads or 2} threads, median of {args.steps} steps "
+          f"after {args.warmup}; --set: {' '.join(args.overrides) or '-'}\n")
+    if columns and columns[0][1] is None:
+        columns = [c for c in columns if c[1] is not None] or columns
+    print_profile(columns, data_rows)
+    return 1 if failed else 0
+
+
+def data_path_child(spec: dict, args: argparse.Namespace) -> list[tuple[str, float]]:
+    return data_path_profile(args)
 
 
 if __name__ == "__main__":
