@@ -96,6 +96,29 @@ def test_half_precision_inputs_pool_in_float32() -> None:
     assert depth.grad.dtype == torch.bfloat16 and feat.grad.dtype == torch.bfloat16
 
 
+@pytest.mark.parametrize("backend", ["csr", "index_add"])
+def test_pooling_under_bf16_autocast_matches_float32_values_and_gradients(backend: str) -> None:
+    """Under CPU bf16 autocast the sparse product runs in float32 (bf16 CSR addmm has no kernel): same
+    values and gradients as float32 pooling of the same (bf16-representable) inputs, float32 out."""
+    grid = BevGrid(resolution=2.0, z_bins=5)
+    depths = depth_bin_centres(1.0, 41.0, 2.0)
+    K, E = ring_rig(3, IMAGE_HW)
+    table = build_pooling_table(K, E, IMAGE_HW, FEATURE_HW, depths, grid)
+    depth = torch.rand(table.num_pixels * table.num_depth).bfloat16().float().requires_grad_(True)
+    feat = torch.randn(table.num_pixels, 4).bfloat16().float().requires_grad_(True)
+    upstream = torch.randn(table.num_voxels, 4)
+    ref = voxel_pool(depth, feat, table, backend)
+    grad_ref = torch.autograd.grad((ref * upstream).sum(), (depth, feat))
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        out = voxel_pool(depth, feat, table, backend)
+        loss = (out * upstream).sum()
+    assert out.dtype == torch.float32
+    assert torch.allclose(out, ref, atol=1e-6, rtol=1e-6)
+    for g_ours, g_ref in zip(torch.autograd.grad(loss, (depth, feat)), grad_ref):
+        assert g_ours.dtype == torch.float32 and g_ref.abs().sum() > 0
+        assert torch.allclose(g_ours, g_ref, atol=1e-5, rtol=1e-5)
+
+
 def test_table_invariants() -> None:
     grid = BevGrid(resolution=1.0, z_bins=10)
     depths = depth_bin_centres(1.0, 41.0, 1.0)

@@ -217,7 +217,9 @@ class _CsrVoxelPool(torch.autograd.Function):
         dtype = _compute_dtype(depth, feat)
         depth_c, feat_c = depth.to(dtype), feat.to(dtype).contiguous()
         values = depth_c[table.ranks_depth]
-        out = _csr(table.voxel_ptr, table.ranks_feat, values, (table.num_voxels, table.num_pixels)) @ feat_c
+        # autocast would cast the sparse product's operands to bf16 / fp16, which the sparse CSR kernels lack
+        with torch.autocast(device_type=feat.device.type, enabled=False):
+            out = _csr(table.voxel_ptr, table.ranks_feat, values, (table.num_voxels, table.num_pixels)) @ feat_c
         ctx.save_for_backward(values, feat_c)
         ctx.table = table
         ctx.dtypes = (depth.dtype, feat.dtype)
@@ -228,6 +230,12 @@ class _CsrVoxelPool(torch.autograd.Function):
         values, feat = ctx.saved_tensors
         table: PoolingTable = ctx.table
         grad_out = grad_out.to(feat.dtype).contiguous()
+        with torch.autocast(device_type=feat.device.type, enabled=False):
+            return _CsrVoxelPool._backward(ctx, grad_out, values, feat, table)
+
+    @staticmethod
+    def _backward(ctx, grad_out: Tensor, values: Tensor, feat: Tensor,
+                  table: PoolingTable) -> tuple[Tensor | None, Tensor | None, None]:
         grad_depth = grad_feat = None
         if ctx.needs_input_grad[0]:
             pattern = _csr(table.voxel_ptr, table.ranks_feat, torch.zeros_like(values),
@@ -267,7 +275,8 @@ def voxel_pool(depth: Tensor, feat: Tensor, table: PoolingTable, backend: PoolBa
 
     Returns:
         ``(V, C)`` summed features per voxel (flat voxel index, see :mod:`topomask.model.bev.geometry`);
-        float32 for half-precision inputs (pooling runs in float32 under autocast).
+        float32 for half-precision inputs or under autocast (the sparse product always runs in float32 with
+        autocast switched off, as autocast's fp32 ops do; the next layer casts it back to the autocast dtype).
     """
     expected = (table.num_pixels * table.num_depth, table.num_pixels)
     if depth.shape != (expected[0],) or feat.dim() != 2 or feat.shape[0] != expected[1]:
