@@ -69,6 +69,20 @@ pipeline:
   decoder: {_target_: topomask.harness.stack.decode, _partial_: true}
   ground_truth: {_target_: topomask.harness.stack.ground_truth, _partial_: true}
   evaluator: {_target_: topomask.harness.stack.evaluate, _partial_: true}
+  # optional: reference predictions on the same val frames (remove it to score no baselines)
+  baselines: {_target_: topomask.harness.stack.baselines, _partial_: true}
+
+# Baselines scored beside every learned output type in every eval record (topomask.baselines):
+# metrics["empty" | "constant" | "retrieval"][mode][metric]. Not part of the eval hash: they depend on
+# the data only, and a record that lacks one gets it added when its eval job is rerun (no decoding).
+baselines:
+  types: [empty, constant, retrieval]
+  # constant: the training GT lane set that scores best (DET_l, then OLS_l in `topology` mode) as the
+  # prediction of `scored_frames` training keyframes, out of `candidates` (both evenly spaced, from
+  # alternate training logs); searched once per dataset, cached under <gt dir>/baselines/
+  constant: {candidates: 64, scored_frames: 128, topology: v1.1}
+  # retrieval: nearest same-city training keyframe by ego position (+ heading_weight_m metres per radian)
+  retrieval: {heading_weight_m: 0.0}
 
 # eval task: which trained run to re-evaluate. null = the run that this config's training keys
 # hash to (so `task=eval decode.tau=0.5` re-scores the default training); or a run directory.

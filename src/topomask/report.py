@@ -5,6 +5,7 @@
     python -m topomask.report --all                         # every sweeps/*.yaml
     python -m topomask.report --status sweeps=split_wise    # done / running / failed / missing per cell
     python -m topomask.report sweeps=threshold --allow-partial   # '--' for cells without a record
+    python -m topomask.report sweeps=split_wise --baselines # + empty / constant / retrieval baseline rows
 
 Arguments with ``=`` are the same overrides the sweep was run with (``run``'s command line minus
 ``-m``), so the report finds exactly the jobs the sweep launched. Tables come from the records
@@ -17,6 +18,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from topomask.baselines import BASELINE_TYPES
 from topomask.harness.jobs import JobState
 from topomask.harness.render import bar_chart, to_csv, to_latex, to_markdown
 from topomask.harness.status import cell_record, cell_status
@@ -26,11 +28,16 @@ from topomask.harness.validate import ConfigError, group_options
 from topomask.io import write_bytes_atomic
 
 
-def _spec(name: str) -> TableSpec:
+def _spec(name: str, baselines: bool = False) -> TableSpec:
+    """The table spec of sweep ``name``; ``baselines`` adds every baseline as extra rows where the table's
+    rows are output types (other tables are left as they are)."""
     sweep = sweep_file(name)
     if "report" not in sweep:
         raise ConfigError(f"sweeps/{name}.yaml has no report: block (table spec)")
-    return TableSpec.from_config(sweep.report, source=f"sweeps/{name}.yaml")
+    spec = TableSpec.from_config(sweep.report, source=f"sweeps/{name}.yaml")
+    if baselines and "output_type" in spec.rows and not spec.baselines:
+        spec = spec.with_baselines(BASELINE_TYPES)
+    return spec
 
 
 def status_lines(cells: list[Cell]) -> list[str]:
@@ -61,14 +68,14 @@ def _figures(spec: TableSpec, cells: list[Cell], out_dir: Path, count: int) -> l
 
 
 def build_table(
-    name: str, overrides: list[str], out_dir: Path, allow_partial: bool, figures: int = 0
+    name: str, overrides: list[str], out_dir: Path, allow_partial: bool, figures: int = 0, baselines: bool = False
 ) -> dict[str, Path]:
     """Write ``<out_dir>/<table>.{csv,tex,md,png}`` for sweep ``name``; returns the paths.
 
     ``figures`` > 0 also draws that many frames of the table's first trained run
-    (``reports/figures/<table>/``) and links them from the Markdown.
+    (``reports/figures/<table>/``) and links them from the Markdown. ``baselines``: see :func:`_spec`.
     """
-    spec = _spec(name)
+    spec = _spec(name, baselines)
     cells = sweep_cells(name, overrides)
     tidy, missing = collect(spec, cells)
     if missing and not allow_partial:
@@ -109,6 +116,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--allow-partial", action="store_true", help="render missing cells as '--'")
     parser.add_argument("--out", type=Path, default=Path("reports"), help="output folder (default: ./reports)")
     parser.add_argument("--figures", type=int, default=2, help="frames to draw per table (0: none)")
+    parser.add_argument("--baselines", action="store_true",
+                        help="add the empty / constant / retrieval baselines as rows to tables whose rows are "
+                             "output types")
     args = parser.parse_intermixed_args(argv)
     tables = [o.split("=", 1)[1] for o in args.overrides if o.startswith("sweeps=")]
     overrides = [o for o in args.overrides if not o.startswith("sweeps=")]
@@ -126,7 +136,7 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"== {name}: {done}/{len(cells)} done")
                 print("\n".join(lines))
                 continue
-            paths = build_table(name, overrides, args.out, args.allow_partial, args.figures)
+            paths = build_table(name, overrides, args.out, args.allow_partial, args.figures, args.baselines)
             print(f"[topomask] {name}: " + " ".join(str(p) for p in paths.values()))
         except (MissingCellsError, ConfigError, ValueError) as err:
             print(f"[topomask] {name}: {err}", file=sys.stderr)

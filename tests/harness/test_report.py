@@ -20,6 +20,8 @@ OUTPUT_BASE = {"bezier": 0.434, "mask": 0.408, "fusion": 0.425}
 SPLIT_DROP = {"original": 0.0, "near": 0.156, "farA": 0.212, "farB": 0.225, "farC": 0.156}
 MODE_FACTOR = {"v1.1": 0.5, "remapped": 1.0, "fixed": 1.1}
 METRIC_SHIFT = {"DET_l": -0.02, "DET_l_ch": 0.03, "TOP_ll": -0.1, "OLS_l": 0.0}
+# Baselines in every record (fractions); tables leave them out unless asked (the goldens have none).
+BASELINE_BASE = {"empty": 0.0, "constant": 0.011, "retrieval": 0.575}
 
 
 def _metrics(cell: Cell) -> dict:
@@ -33,6 +35,9 @@ def _metrics(cell: Cell) -> dict:
                 + seed_shift
                 for metric, shift in METRIC_SHIFT.items()
             }
+    for name, base in BASELINE_BASE.items():
+        value = base * (1.0 if cell.cfg.split.name in ("original", "near") else 0.1)
+        out[name] = {mode: dict.fromkeys(METRIC_SHIFT, value) for mode in MODE_FACTOR}
     return out
 
 
@@ -106,6 +111,20 @@ def test_missing_cells_fail_unless_partial(toy_runs: Path, tmp_path: Path, capsy
     report.build_table("split_wise", [], out, allow_partial=True)
     md = (out / "split_wise.md").read_text()
     assert "| Bezier | **43.4** | **27.8** | **22.2** | -- | **27.8** |" in md
+
+
+def test_baselines_are_extra_rows_only_on_request(fixture_reports: Path, tmp_path: Path) -> None:
+    assert "baseline" not in (fixture_reports / "split_wise.md").read_text().lower()
+    out = tmp_path / "with_baselines"
+    assert report.main(["sweeps=split_wise", "seed=0,1", "--baselines", "--out", str(out), "--figures", "0"]) == 0
+    lines = (out / "split_wise.md").read_text().splitlines()
+    rows = [line.split(" | ")[0].lstrip("| ") for line in lines if line.startswith("| ")]
+    assert rows[-3:] == ["Empty (baseline)", "Constant (baseline)", "Retrieval (baseline)"]
+    retrieval = next(line for line in lines if line.startswith("| Retrieval (baseline)"))
+    assert "57.5 ± 0.0" in retrieval and "5.8 ± 0.0" in retrieval  # original vs the far splits (x0.1)
+    # metric_modes filters output_type to mask / fusion: --baselines still adds them as rows
+    assert report.main(["sweeps=metric_modes", "--baselines", "--out", str(out), "--figures", "0"]) == 0
+    assert "Retrieval (baseline)" in (out / "metric_modes.md").read_text()
 
 
 def test_counts_show_the_decimals_their_spec_asks_for() -> None:

@@ -20,6 +20,7 @@ TOY = [
     *(f"pipeline.{name}._target_=toy_pipeline.{fn}" for name, fn in [
         ("fingerprint", "fingerprint"), ("prepare", "prepare"), ("datamodule", "datamodule"), ("module", "module"),
         ("decoder", "decode"), ("ground_truth", "ground_truth"), ("evaluator", "evaluate"),
+        ("baselines", "baselines"),
     ]),
     "trainer.max_steps=16",
     "trainer.enable_progress_bar=false",

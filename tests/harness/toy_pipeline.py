@@ -1,7 +1,7 @@
 """A small real pipeline for the harness tests: a Lightning linear model on synthetic data.
 
 It implements the interface of ``topomask.harness.pipeline`` (prepare / datamodule / module /
-decoder / ground_truth / evaluator) with real training, real checkpoints and real predictions, so
+decoder / ground_truth / evaluator / baselines) with real training, real checkpoints and real predictions, so
 the harness's skip / resume / cache / record logic is exercised end to end in seconds. It stands in
 for topomask's own stack only in these tests.
 
@@ -122,6 +122,21 @@ def decode(raw: dict[int, dict[str, np.ndarray]], output_type: str, decode: dict
 def ground_truth(cfg: DictConfig) -> dict[int, float]:
     _, y = _frames(cfg, "val")
     return {i: float(v) for i, v in enumerate(y)}
+
+
+def baselines(gt: dict[int, float], baseline_type: str, cfg: DictConfig) -> dict:
+    """The toy's reference predictions for the val frames of ``gt``: ``empty`` predicts 0 everywhere,
+    ``constant`` the majority training label, ``retrieval`` the label of the nearest training frame."""
+    x_train, y_train = _frames(cfg, "train")
+    x_val, _ = _frames(cfg, "val")
+    if baseline_type == "empty":
+        return {key: 0.0 for key in gt}
+    if baseline_type == "constant":
+        return {key: float(y_train.mean() >= 0.5) for key in gt}
+    if baseline_type == "retrieval":
+        nearest = np.linalg.norm(x_val[:, None] - x_train[None], axis=-1).argmin(axis=1)
+        return {key: float(y_train[nearest[key]]) for key in gt}
+    raise ValueError(f"toy pipeline: unknown baseline {baseline_type!r}")
 
 
 def evaluate(gt: dict[int, float], pred: dict[int, float], topology: str) -> dict[str, float]:

@@ -16,6 +16,10 @@ Interface (what each target must accept and return):
   (``bezier`` | ``mask`` | ``fusion``) under the ``decode`` settings (τ, proposals, post-processing).
 * ``ground_truth(cfg) -> dict``: the OpenLane-V2 GT frames of the evaluation split.
 * ``evaluator(gt, pred, topology=mode) -> dict``: ``topomask.metrics.evaluate``.
+* ``baselines(gt, baseline_type=..., cfg=...) -> prediction`` (optional): a reference prediction for
+  exactly the frames of ``gt`` (what ``ground_truth`` returned), in the form ``decoder`` returns, for
+  each name in ``cfg.baselines.types`` (topomask: ``empty`` | ``constant`` | ``retrieval``,
+  :mod:`topomask.baselines`). A pipeline without it scores no baselines.
 
 The defaults in ``conf/run.yaml`` point at ``topomask.harness.stack`` (topomask's own stack);
 tests point them at small real Lightning models.
@@ -31,7 +35,7 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig
 
 BUILDERS: Final[tuple[str, ...]] = (
-    "fingerprint", "prepare", "datamodule", "module", "decoder", "ground_truth", "evaluator",
+    "fingerprint", "prepare", "datamodule", "module", "decoder", "ground_truth", "evaluator", "baselines",
 )
 
 
@@ -51,3 +55,15 @@ def data_fingerprint(cfg: DictConfig) -> str | None:
     if "fingerprint" not in cfg.get("pipeline", {}):
         return None
     return str(builder(cfg, "fingerprint")(cfg))
+
+
+def baseline_types(cfg: DictConfig) -> list[str]:
+    """The baselines to score with every evaluation: ``cfg.baselines.types`` when the pipeline has a
+    ``baselines`` builder, else none. A name equal to a learned output type is an error."""
+    if "baselines" not in (cfg.get("pipeline") or {}):
+        return []
+    names = [str(n) for n in ((cfg.get("baselines") or {}).get("types") or [])]
+    clash = sorted(set(names) & {str(t) for t in cfg.output.types})
+    if clash:
+        raise ValueError(f"baselines.types {clash} clash with output.types; baselines need names of their own")
+    return names

@@ -10,12 +10,14 @@
   post-processing, offsets / heights on or off), the Bezier path (denormalised control points
   sampled at N points) or their fusion (``topomask.raster.fuse``), as an OpenLane-V2 submission.
 * evaluate: ``topomask.metrics.evaluate``.
+* baselines: the empty / constant / retrieval reference predictions of :mod:`topomask.baselines` on the
+  same val frames (the constant lane set searched once per dataset and cached beside the GT).
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from functools import cache
+from functools import cache, lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -109,17 +111,87 @@ def prepare(cfg: DictConfig) -> dict[str, Any]:
     return stats
 
 
+def _with_lane_key(collection: dict[Any, Any], representation: str) -> dict[Any, Any]:
+    """``collection`` with lane dividers as the lane key (no lane-lane topology) when asked, in place."""
+    if representation == "lane_divider":
+        for frame in collection.values():
+            frame["annotation"]["lane_centerline"] = frame["annotation"].get("lane_divider", [])
+            lanes = len(frame["annotation"]["lane_centerline"])
+            frame["annotation"]["topology_lclc"] = np.zeros((lanes, lanes), dtype=np.int8)
+    return collection
+
+
 def ground_truth(cfg: DictConfig) -> dict[Any, Any]:
     """The val collection (OpenLane-V2 GT dict) of ``cfg``, with lane dividers as the lane key if asked."""
     from topomask.gt import read_collection
 
-    gt = read_collection(dataset(cfg)["val"])
-    if cfg.data.representation == "lane_divider":
-        for frame in gt.values():
-            frame["annotation"]["lane_centerline"] = frame["annotation"].get("lane_divider", [])
-            lanes = len(frame["annotation"]["lane_centerline"])
-            frame["annotation"]["topology_lclc"] = np.zeros((lanes, lanes), dtype=np.int8)
-    return gt
+    return _with_lane_key(read_collection(dataset(cfg)["val"]), cfg.data.representation)
+
+
+@lru_cache(maxsize=1)
+def _train_collection(path: str, representation: str) -> dict[Any, Any]:
+    from topomask.gt import read_collection
+
+    return _with_lane_key(read_collection(path), representation)
+
+
+def _baseline_settings(cfg: DictConfig, name: str) -> dict[str, Any]:
+    node = (cfg.get("baselines") or {}).get(name) or {}
+    return OmegaConf.to_container(node, resolve=True) if isinstance(node, DictConfig) else dict(node)
+
+
+def constant_choice(cfg: DictConfig) -> Any:
+    """The constant baseline's lane set for ``cfg``'s training frames (:func:`topomask.baselines.search_constant`),
+    searched once per dataset and cached next to the GT collections:
+    ``<gt dir>/baselines/constant-<key>.json``, keyed by the data key (data, split, range, representation,
+    data fingerprint), the search settings ``baselines.constant`` and ``BASELINE_VERSION``."""
+    from topomask.baselines import BASELINE_VERSION, ConstantChoice, search_constant
+    from topomask.harness.jobs import data_key
+    from topomask.io import write_json_atomic
+
+    settings = {"candidates": 64, "scored_frames": 128, "topology": "v1.1"} | _baseline_settings(cfg, "constant")
+    built = dataset(cfg)
+    key = digest({"data": data_key(cfg), "settings": settings, "version": BASELINE_VERSION})
+    path = Path(built["train"]).parent / "baselines" / f"constant-{key}.json"
+    if path.is_file():
+        import json
+
+        return ConstantChoice.from_json(json.loads(path.read_text()))
+    train = _train_collection(built["train"], cfg.data.representation)
+    choice = search_constant(train, candidates=int(settings["candidates"]),
+                             scored_frames=int(settings["scored_frames"]), topology=str(settings["topology"]))
+    write_json_atomic(path, choice.to_json(), indent=None)
+    return choice
+
+
+def baselines(gt: Mapping[Any, Any], baseline_type: str, cfg: DictConfig) -> dict[str, Any]:
+    """The submission of one baseline (``empty`` | ``constant`` | ``retrieval``, :mod:`topomask.baselines`)
+    for the frames of ``gt`` (the ``ground_truth`` builder's frames, lane key already swapped; the training
+    frames get the same swap)."""
+    from topomask.baselines import (
+        BASELINE_TYPES,
+        BaselineInputError,
+        constant_submission,
+        empty_submission,
+        retrieval_submission,
+    )
+    from topomask.gt.ranges import get_range
+
+    if baseline_type == "empty":
+        return empty_submission(gt)
+    if baseline_type == "constant":
+        return constant_submission(gt, constant_choice(cfg))
+    if baseline_type == "retrieval":
+        settings = _baseline_settings(cfg, "retrieval")
+        train = _train_collection(dataset(cfg)["train"], cfg.data.representation)
+        try:
+            return retrieval_submission(gt, train, get_range(cfg.range.name),
+                                        heading_weight_m=float(settings.get("heading_weight_m", 0.0)))
+        except BaselineInputError as err:
+            others = [t for t in cfg.baselines.types if t != "retrieval"]
+            raise BaselineInputError(f"baseline retrieval: {err}; fix the data or leave the baseline out with "
+                                     f"baselines.types=[{','.join(others)}]") from err
+    raise ValueError(f"baselines.types: unknown baseline {baseline_type!r}; valid: {list(BASELINE_TYPES)}")
 
 
 # ------------------------------------------------------------------ model

@@ -6,17 +6,23 @@ of the sweep's cells and their ``final_metrics.json`` records (DomainBed's ``col
 pattern): every record is flattened to tidy rows (one per output type x topology mode x metric,
 plus the cell's own fields such as split or τ), filtered, then averaged over seeds (mean, sample
 std, count).
+
+Baselines (output types ``empty`` / ``constant`` / ``retrieval`` of :mod:`topomask.baselines`) are
+in the records beside the learned outputs but enter a table only where its spec asks for them
+(``baselines: [...]``, or ``report --baselines``) and its rows have an ``output_type`` field: they
+are then extra rows after the learned ones, whatever ``where`` says about ``output_type``.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import pandas as pd
 from omegaconf import DictConfig, OmegaConf
 
+from topomask.baselines import BASELINE_TYPES
 from topomask.harness.status import cell_record
 from topomask.harness.sweeps import Cell
 
@@ -51,6 +57,8 @@ class TableSpec:
         quoted: rows quoted from the paper, ``[{label, values: {"col/sub": number}}]``; shown
             below the measured rows, marked and never ranked.
         notes: extra footnote lines.
+        baselines: baseline output types shown as extra rows after the learned ones (needs
+            ``output_type`` in ``rows``); empty: baselines are left out.
     """
 
     name: str
@@ -70,6 +78,7 @@ class TableSpec:
     relative_gain: Mapping[str, str] | None = None
     quoted: tuple[Mapping[str, Any], ...] = ()
     notes: tuple[str, ...] = ()
+    baselines: tuple[str, ...] = ()
 
     @classmethod
     def from_config(cls, node: DictConfig | Mapping[str, Any], source: str) -> TableSpec:
@@ -81,11 +90,27 @@ class TableSpec:
         unknown = set(data) - set(cls.__dataclass_fields__)
         if unknown:
             raise ValueError(f"{source}: unknown report field(s) {sorted(unknown)}")
-        for key in ("rows", "columns", "group_rows_by", "lower_is_better", "quoted", "notes"):
+        for key in ("rows", "columns", "group_rows_by", "lower_is_better", "quoted", "notes", "baselines"):
             if key in data:
                 value = data[key]
                 data[key] = tuple([value] if isinstance(value, str) else value)
-        return cls(**data)
+        return cls(**data).with_baselines(data.get("baselines", ()))
+
+    def with_baselines(self, baselines: Sequence[str]) -> TableSpec:
+        """This spec showing ``baselines`` as extra ``output_type`` rows (after the ordered learned rows,
+        labelled "<Name> (baseline)" unless ``labels`` says otherwise)."""
+        baselines = tuple(baselines)
+        if not baselines:
+            return replace(self, baselines=())
+        unknown = [b for b in baselines if b not in BASELINE_TYPES]
+        if unknown:
+            raise ValueError(f"table {self.name}: unknown baselines {unknown}; valid: {list(BASELINE_TYPES)}")
+        if "output_type" not in self.rows:
+            raise ValueError(f"table {self.name}: baselines are output_type rows, but its rows are {list(self.rows)}")
+        order = dict(self.order)
+        order["output_type"] = [*[o for o in order.get("output_type", []) if o not in baselines], *baselines]
+        labels = {b: f"{b.capitalize()} (baseline)" for b in baselines} | dict(self.labels)
+        return replace(self, baselines=baselines, order=order, labels=labels)
 
     def label(self, value: Any) -> str:
         return str(self.labels.get(str(value), value))
@@ -132,12 +157,17 @@ def collect(spec: TableSpec, cells: Sequence[Cell]) -> tuple[pd.DataFrame, list[
         base = cell_fields(spec, cell)
         rows.extend(base | row for row in record_rows(record.metrics, record.kind))
     tidy = pd.DataFrame(rows)
+    if not tidy.empty and "output_type" in tidy:
+        shown = set(spec.baselines)
+        tidy = tidy[~tidy["output_type"].isin([b for b in BASELINE_TYPES if b not in shown])]
     for key, wanted in spec.where.items():
         if tidy.empty:
             break
         if key not in tidy:
             raise ValueError(f"report.where: no field {key!r}; fields: {sorted(tidy.columns)}")
         values = list(wanted) if isinstance(wanted, (list, tuple)) else [wanted]
+        if key == "output_type":
+            values += list(spec.baselines)
         tidy = tidy[tidy[key].isin(values)]
     return tidy.reset_index(drop=True), missing
 

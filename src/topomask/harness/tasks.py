@@ -8,7 +8,9 @@ Contract (``../shared/notes/harness-and-style.md`` §2.3, DomainBed's done-file 
   from ``checkpoints/last.ckpt`` when a previous attempt left one; then evaluate.
 * eval (also the last step of train): skip when the eval record exists; otherwise take the raw
   network outputs from the training run's cache (running the network only when the cache is
-  absent), decode every output type, score every topology mode, write the eval record.
+  absent), decode every output type, score every topology mode, score the baselines
+  (``baselines.types``: empty / constant / retrieval) on the same GT frames, write the eval record.
+  An existing eval record that lacks a configured baseline gets it added (no decoding, no network).
 
 Every record is written atomically and last. Errors write ``failed.json`` and propagate; the
 Hydra entry point (``topomask.run``) reports them and lets the sweep go on.
@@ -19,7 +21,7 @@ from __future__ import annotations
 import json
 import os
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -40,7 +42,7 @@ from topomask.harness.jobs import (
     train_dir,
 )
 from topomask.harness.lightning_setup import build_trainer, checkpoint_step
-from topomask.harness.pipeline import builder
+from topomask.harness.pipeline import baseline_types, builder
 from topomask.harness.records import (
     RECORD_FILE,
     RUNNING_FILE,
@@ -277,10 +279,44 @@ def _load_trained(train_cfg: DictConfig, trained_dir: Path) -> pl.LightningModul
     return module
 
 
-def score(cfg: DictConfig, raw: raw_cache.RawOutputs) -> dict[str, dict[str, dict[str, float]]]:
-    """Decode every output type and score it in every topology mode.
+def score_baselines(
+    cfg: DictConfig, gt: Any, types: list[str], evaluator: Any = None
+) -> tuple[dict[str, dict[str, dict[str, float]]], dict[str, Any]]:
+    """Score the baselines ``types`` (``pipeline.baselines``) on ``gt`` in every topology mode.
 
-    Returns ``metrics[output_type][topology_mode][metric]`` with the evaluator's scalar metrics.
+    Returns ``(metrics[baseline][mode][metric], facts[baseline])``; the facts (what the builder put
+    under its submission's ``baseline`` key, plus the seconds it took) go into the record's ``extra``.
+    """
+    if not types:
+        return {}, {}
+    make = builder(cfg, "baselines")
+    evaluator = evaluator or builder(cfg, "evaluator")
+    metrics: dict[str, dict[str, dict[str, float]]] = {}
+    facts: dict[str, Any] = {}
+    for name in tqdm(types, desc="baselines", unit="baseline", leave=False):
+        start = time.perf_counter()
+        pred = make(gt, baseline_type=name, cfg=cfg)
+        built_s = time.perf_counter() - start
+        for mode in cfg.topology.modes:
+            result = evaluator(gt, pred, topology=mode)
+            metrics.setdefault(name, {})[mode] = _scalars(result)
+        info = pred.get("baseline") if isinstance(pred, dict) and isinstance(pred.get("baseline"), dict) else {}
+        facts[name] = {**info, "build_s": built_s, "total_s": time.perf_counter() - start}
+    return metrics, facts
+
+
+def _scalars(result: Any) -> dict[str, float]:
+    return {name: float(value) for name, value in result.items() if isinstance(value, (int, float))}
+
+
+def score(
+    cfg: DictConfig, raw: raw_cache.RawOutputs, facts: dict[str, Any] | None = None
+) -> dict[str, dict[str, dict[str, float]]]:
+    """Decode every output type and score it in every topology mode, then score the baselines
+    (``baselines.types``, when the pipeline has a ``baselines`` builder) on the same GT frames.
+
+    Returns ``metrics[output_type | baseline][topology_mode][metric]`` with the evaluator's scalar
+    metrics; ``facts`` (when given) receives ``{"baselines": {name: facts}}``.
     """
     decode = builder(cfg, "decoder")
     evaluator = builder(cfg, "evaluator")
@@ -293,10 +329,32 @@ def score(cfg: DictConfig, raw: raw_cache.RawOutputs) -> dict[str, dict[str, dic
         if output_type not in predictions:
             predictions[output_type] = decode(raw, output_type=output_type, decode=decode_cfg, cfg=cfg)
         result = evaluator(gt, predictions[output_type], topology=mode)
-        metrics.setdefault(output_type, {})[mode] = {
-            name: float(value) for name, value in result.items() if isinstance(value, (int, float))
-        }
+        metrics.setdefault(output_type, {})[mode] = _scalars(result)
+    baseline_metrics, baseline_facts = score_baselines(cfg, gt, baseline_types(cfg), evaluator)
+    metrics.update(baseline_metrics)
+    if facts is not None and baseline_facts:
+        facts["baselines"] = baseline_facts
     return metrics
+
+
+def add_missing_baselines(cfg: DictConfig, job_dir: Path, record: RunRecord) -> RunRecord:
+    """Score the configured baselines an existing eval record lacks (records written before baselines
+    existed, or with other ``baselines.types``) and rewrite the record with them added; learned metrics,
+    hash and everything else stay as they are (no decoding, no network). Returns the (updated) record."""
+    modes = list(cfg.topology.modes)
+    missing = [b for b in baseline_types(cfg) if any(m not in record.metrics.get(b, {}) for m in modes)]
+    if not missing or global_rank() != 0:
+        return record
+    start = time.perf_counter()
+    metrics, facts = score_baselines(cfg, builder(cfg, "ground_truth")(cfg), missing)
+    extra = dict(record.extra)
+    extra["baselines"] = {**extra.get("baselines", {}), **facts}
+    extra["baselines_added_at"] = time.time()
+    timings = {**record.timings_s, "baselines": time.perf_counter() - start}
+    updated = replace(record, metrics={**record.metrics, **metrics}, extra=extra, timings_s=timings)
+    write_record(job_dir, updated)
+    print(f"[topomask] added baselines {missing} to {job_dir / RECORD_FILE}")
+    return updated
 
 
 def _evaluate_raw(
@@ -311,7 +369,8 @@ def _evaluate_raw(
     job = eval_dir(cfg, trained_dir)
     key = job.name
     start = time.perf_counter()
-    metrics = score(cfg, raw)
+    facts: dict[str, Any] = {}
+    metrics = score(cfg, raw, facts)
     record = _record(
         cfg,
         "eval",
@@ -321,7 +380,7 @@ def _evaluate_raw(
         overrides=list(overrides or []),
         train_hash=trained_dir.name,
         network_batches=batches,
-        extra={"raw_cache_key": data_key(cfg), "trained_dir": str(trained_dir)},
+        extra={"raw_cache_key": data_key(cfg), "trained_dir": str(trained_dir), **facts},
     )
     path = write_record(job, record)
     return TaskResult("evaluated", path, record, trained_dir)
@@ -342,6 +401,7 @@ def evaluate(cfg: DictConfig, overrides: list[str] | None = None, trained_dir: P
     existing = read_record(job)
     if existing is not None and existing.config_hash == key:
         print(f"[topomask] SKIP evaluation {job}: a record with hash {key} exists")
+        existing = add_missing_baselines(cfg, job, existing)
         return TaskResult("skipped", job / RECORD_FILE, existing, trained_dir)
 
     def work() -> TaskResult:
