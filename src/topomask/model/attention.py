@@ -41,18 +41,21 @@ def deformable_sample(
 
     Returns:
         ``(B, Nq, M * D)`` aggregated values.
+
+    Each level's samples are weighted and summed as soon as they are drawn (no ``(B*M, D, Nq, L, P)``
+    stack of all levels, whose copy and broadcast product dominated the pixel decoder on CPU).
     """
-    batch, num_queries, heads, levels, points, _ = sampling_locations.shape
     grids = 2.0 * sampling_locations - 1.0
-    sampled = []
+    batch, num_queries, heads, _, points, _ = grids.shape
+    out = None
     for level, value in enumerate(values):
         _, _, dim, height, width = value.shape
         value = value.reshape(batch * heads, dim, height, width)
         grid = grids[:, :, :, level].transpose(1, 2).reshape(batch * heads, num_queries, points, 2)
-        sampled.append(F.grid_sample(value, grid, mode="bilinear", padding_mode="zeros", align_corners=False))
-    stacked = torch.stack(sampled, dim=-2)  # (B*M, D, Nq, L, P)
-    weights = attention_weights.transpose(1, 2).reshape(batch * heads, 1, num_queries, levels, points)
-    out = (stacked * weights).sum(dim=(-1, -2))  # (B*M, D, Nq)
+        sampled = F.grid_sample(value, grid, mode="bilinear", padding_mode="zeros", align_corners=False)
+        weights = attention_weights[:, :, :, level].transpose(1, 2).reshape(batch * heads, 1, num_queries, points)
+        term = (sampled * weights).sum(dim=-1)  # (B*M, D, Nq)
+        out = term if out is None else out + term
     return out.reshape(batch, heads * out.shape[1], num_queries).transpose(1, 2)
 
 
