@@ -220,3 +220,22 @@ def test_frames_without_pose_or_city_fail_naming_the_frame_and_field() -> None:
     cityless = {("train", "t", "2"): frame(("train", "t", "2"), ROAD, city=None)}
     with pytest.raises(BaselineInputError, match=r"frame \('train', 't', '2'\): meta_data.city"):
         retrieval_submission({("val", "v", "1"): frame(("val", "v", "1"), ROAD)}, cityless, BOX)
+
+
+def test_lane_divider_collections_swap_the_lane_key_and_resize_the_topology() -> None:
+    from topomask.harness.stack import _with_lane_key
+
+    pose = (rotation(1.0), np.array([50.0, 60.0, 0.0]))
+    dividers = [{"id": 10 + i, "points": line((-30, y), (30, y)), "is_intersection_or_connector": False}
+                for i, y in enumerate((-1.75, 1.75, 5.25, 8.75))]
+    train = {("train", "t", "1"): frame(("train", "t", "1"), ROAD, ROAD_TOPOLOGY, pose=pose)}
+    val = {("val", "v", "1"): as_val(frame(("val", "v", "1"), ROAD, ROAD_TOPOLOGY, pose=pose))}
+    val[("val", "v", "1")]["annotation"]["lane_divider"] = [{**d, "points": d["points"][::20]} for d in dividers]
+    train[("train", "t", "1")]["annotation"]["lane_divider"] = dividers
+    for collection in (train, val):
+        _with_lane_key(collection, "lane_divider")
+    ann = val[("val", "v", "1")]["annotation"]
+    assert len(ann["lane_centerline"]) == 4 and ann["topology_lclc"].shape == (4, 4)
+    assert ann["topology_lcte"].shape == (4, 0) and not ann["topology_lclc"].any()
+    result = evaluate(val, retrieval_submission(val, train, BOX))
+    assert result["DET_l"] == pytest.approx(1.0, abs=1e-6)

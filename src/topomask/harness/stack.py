@@ -112,12 +112,15 @@ def prepare(cfg: DictConfig) -> dict[str, Any]:
 
 
 def _with_lane_key(collection: dict[Any, Any], representation: str) -> dict[Any, Any]:
-    """``collection`` with lane dividers as the lane key (no lane-lane topology) when asked, in place."""
+    """``collection`` with lane dividers as the lane key (no lane-lane or lane-TE topology) when asked, in
+    place (``topology_lcte`` resized to the dividers too, else the evaluator rejects its shape)."""
     if representation == "lane_divider":
         for frame in collection.values():
-            frame["annotation"]["lane_centerline"] = frame["annotation"].get("lane_divider", [])
-            lanes = len(frame["annotation"]["lane_centerline"])
-            frame["annotation"]["topology_lclc"] = np.zeros((lanes, lanes), dtype=np.int8)
+            ann = frame["annotation"]
+            ann["lane_centerline"] = ann.get("lane_divider", [])
+            lanes = len(ann["lane_centerline"])
+            ann["topology_lclc"] = np.zeros((lanes, lanes), dtype=np.int8)
+            ann["topology_lcte"] = np.zeros((lanes, len(ann.get("traffic_element", []))), dtype=np.int8)
     return collection
 
 
