@@ -38,7 +38,10 @@ def test_tiny_run_on_the_real_stack(tmp_path: Path, monkeypatch: pytest.MonkeyPa
     (train_record,) = runs.glob("train/*/final_metrics.json")
     trained = json.loads(train_record.read_text())
     assert trained["steps"] == 2 and trained["network_batches"] > 0
-    assert set(trained["metrics"]) == {"bezier", "mask", "fusion"}
+    assert list(trained["metrics"]) == ["bezier", "mask", "fusion", "empty", "constant", "retrieval"]
+    retrieval = trained["metrics"]["retrieval"]["v1.1"]
+    assert all(trained["metrics"]["empty"]["fixed"][m] == 0.0 for m in METRICS)
+    assert "retrieval (baseline)" in first.stdout
     for modes in trained["metrics"].values():
         assert set(modes) == {"v1.1", "remapped", "fixed"}
         for values in modes.values():
@@ -46,6 +49,8 @@ def test_tiny_run_on_the_real_stack(tmp_path: Path, monkeypatch: pytest.MonkeyPa
     (prepared,) = runs.glob("prepare/*/final_metrics.json")
     stats = json.loads(prepared.read_text())["metrics"]
     assert stats["n_train"] > 0 and stats["n_val"] > 0 and 0.0 <= stats["overlap_5m"] <= 1.0
+    # retrieval copies the nearest training frame's lanes: it matches lanes exactly where val overlaps train
+    assert retrieval["DET_l"] > 0.0 or stats["overlap_5m"] == 0.0
 
     _run("topomask.run", ["-m", "task=eval", "decode.tau=0.5,0.9", *ARGS], tmp_path)
     evals = [json.loads(p.read_text()) for p in runs.glob("train/*/eval/*/final_metrics.json")]
