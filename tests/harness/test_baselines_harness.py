@@ -70,9 +70,11 @@ def test_eval_records_hold_the_baselines_and_old_records_get_them_added(
     assert TASKS["eval"](plain.cfg).record_path == result.record_path
 
 
-def test_a_baseline_named_like_an_output_type_is_refused(toy_runs: Path) -> None:
-    (cell,) = sweep_cells(None, ["task=eval", *TOY, "baselines.types=[empty,mask]"])
-    from topomask.harness.pipeline import baseline_types
-
-    with pytest.raises(ValueError, match=r"baselines.types \['mask'\] clash with output.types"):
-        baseline_types(cell.cfg)
+def test_bad_baseline_names_fail_before_any_work(toy_runs: Path) -> None:
+    (cell,) = sweep_cells(None, [*TOY, "baselines.types=[empty,retreival]"])
+    with pytest.raises(ValueError, match=r"unknown baseline\(s\) \['retreival'\]; valid choices: empty, constant"):
+        TASKS["train"](cell.cfg)
+    assert not toy_runs.exists()  # nothing prepared, nothing trained
+    (cell,) = sweep_cells(None, ["task=eval", *TOY, "baselines.types=[mask]"])
+    with pytest.raises(ValueError, match=r"unknown baseline\(s\) \['mask'\]"):
+        TASKS["eval"](cell.cfg)

@@ -59,11 +59,15 @@ def data_fingerprint(cfg: DictConfig) -> str | None:
 
 def baseline_types(cfg: DictConfig) -> list[str]:
     """The baselines to score with every evaluation: ``cfg.baselines.types`` when the pipeline has a
-    ``baselines`` builder, else none. A name equal to a learned output type is an error."""
+    ``baselines`` builder, else none. Names must be baselines the tables know
+    (:data:`topomask.baselines.BASELINE_TYPES`, never a learned output type's name). Called
+    before any work starts (train / eval), so a typo fails before training, not after it."""
     if "baselines" not in (cfg.get("pipeline") or {}):
         return []
+    from topomask.baselines import BASELINE_TYPES
+
     names = [str(n) for n in ((cfg.get("baselines") or {}).get("types") or [])]
-    clash = sorted(set(names) & {str(t) for t in cfg.output.types})
-    if clash:
-        raise ValueError(f"baselines.types {clash} clash with output.types; baselines need names of their own")
+    unknown = [n for n in names if n not in BASELINE_TYPES]
+    if unknown:
+        raise ValueError(f"baselines.types: unknown baseline(s) {unknown}; valid choices: {', '.join(BASELINE_TYPES)}")
     return names

@@ -198,6 +198,7 @@ def train(cfg: DictConfig, overrides: list[str] | None = None) -> TaskResult:
     Returns the evaluation of the run under ``cfg``'s eval settings (its record holds the metrics);
     ``trained_dir`` is the training run's folder.
     """
+    baseline_types(cfg)  # fail fast on a bad baselines.types, before any training
     rank = global_rank()
     if rank == 0:
         prepare(cfg, overrides)
@@ -388,6 +389,7 @@ def _evaluate_raw(
 
 def evaluate(cfg: DictConfig, overrides: list[str] | None = None, trained_dir: Path | None = None) -> TaskResult:
     """Score a trained run under ``cfg``'s decode / topology / output settings, without retraining."""
+    baseline_types(cfg)  # fail fast on a bad baselines.types
     if trained_dir is None:
         trained_dir = Path(cfg.eval_run) if cfg.get("eval_run") else train_dir(cfg)
     trained = read_record(trained_dir)
