@@ -119,7 +119,14 @@ class SetCriterion(nn.Module):
         def matched(field: str) -> Tensor:
             return torch.cat([getattr(t, field)[tgt].to(device) for t, (_, tgt) in zip(targets, indices)])
 
-        pred_masks = outputs["pred_masks"][batch_idx, query_idx].float()[:, None]  # (N, 1, H, W)
+        # matched queries by one flat index_select: its backward is an index_add of unique rows, far cheaper on
+        # CPU than the accumulating index_put of advanced indexing [batch_idx, query_idx] (same values)
+        flat_idx = batch_idx * logits.shape[1] + query_idx
+
+        def pred(field: str) -> Tensor:
+            return outputs[field].flatten(0, 1).index_select(0, flat_idx).float()
+
+        pred_masks = pred("pred_masks")[:, None]  # (N, 1, H, W)
         if pred_masks.shape[0] == 0:
             zero = outputs["pred_masks"].sum() * 0.0
             losses.update(loss_mask=zero, loss_dice=zero)
@@ -138,16 +145,18 @@ class SetCriterion(nn.Module):
         losses["loss_mask"] = w.mask * bce.sum() / num_lanes
         losses["loss_dice"] = w.dice * dice.sum() / num_lanes
         if "pred_offsets" in outputs or "pred_heights" in outputs:
-            fg = matched("fg").float()
-            fg_count = fg.sum().clamp(min=1.0)
+            # Σ err M_fg / Σ M_fg summed over the band pixels only (the others contribute exact zeros, and
+            # their gradient is zero either way); offsets are compared channels-last at those pixels
+            fg = matched("fg")
+            fg_count = fg.sum().float().clamp(min=1.0)
             if "pred_offsets" in outputs:
-                err = (outputs["pred_offsets"][batch_idx, query_idx].float() - matched("offsets")).abs().sum(1)
-                losses["loss_offset"] = w.offset * (err * fg).sum() / fg_count
+                err = (pred("pred_offsets").movedim(1, -1)[fg] - matched("offsets").movedim(1, -1)[fg]).abs()
+                losses["loss_offset"] = w.offset * err.sum() / fg_count
             if "pred_heights" in outputs:
-                err = (outputs["pred_heights"][batch_idx, query_idx].float() - matched("heights")).abs()
-                losses["loss_height"] = w.height * (err * fg).sum() / fg_count
+                err = (pred("pred_heights")[fg] - matched("heights")[fg]).abs()
+                losses["loss_height"] = w.height * err.sum() / fg_count
         if "pred_beziers" in outputs:
-            err = (outputs["pred_beziers"][batch_idx, query_idx].float() - matched("beziers")).abs()
+            err = (pred("pred_beziers") - matched("beziers")).abs()
             losses["loss_bezier"] = w.bezier * err.sum() / num_lanes
         return losses
 
