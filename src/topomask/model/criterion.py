@@ -145,16 +145,14 @@ class SetCriterion(nn.Module):
         losses["loss_mask"] = w.mask * bce.sum() / num_lanes
         losses["loss_dice"] = w.dice * dice.sum() / num_lanes
         if "pred_offsets" in outputs or "pred_heights" in outputs:
-            # Σ err M_fg / Σ M_fg summed over the band pixels only (the others contribute exact zeros, and
-            # their gradient is zero either way); offsets are compared channels-last at those pixels
-            fg = matched("fg")
-            fg_count = fg.sum().float().clamp(min=1.0)
+            fg = matched("fg").float()
+            fg_count = fg.sum().clamp(min=1.0)
             if "pred_offsets" in outputs:
-                err = (pred("pred_offsets").movedim(1, -1)[fg] - matched("offsets").movedim(1, -1)[fg]).abs()
-                losses["loss_offset"] = w.offset * err.sum() / fg_count
+                err = (pred("pred_offsets") - matched("offsets")).abs().sum(1)
+                losses["loss_offset"] = w.offset * (err * fg).sum() / fg_count
             if "pred_heights" in outputs:
-                err = (pred("pred_heights")[fg] - matched("heights")[fg]).abs()
-                losses["loss_height"] = w.height * err.sum() / fg_count
+                err = (pred("pred_heights") - matched("heights")).abs()
+                losses["loss_height"] = w.height * (err * fg).sum() / fg_count
         if "pred_beziers" in outputs:
             err = (pred("pred_beziers") - matched("beziers")).abs()
             losses["loss_bezier"] = w.bezier * err.sum() / num_lanes
