@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import argparse
 import multiprocessing as mp
-import os
 import queue as queue_lib
 import resource
 import subprocess
@@ -364,9 +363,31 @@ def data_path_profile(args: argparse.Namespace) -> list[tuple[str, float]]:
 # child processes
 
 
+def _use_source(src: str) -> None:
+    """Import ``topomask`` from ``src`` in this (child) process and rebind this script's imported names.
+
+    A spawned child gets the parent's ``sys.path`` and imports this script (so the working tree's
+    ``topomask``) before the target runs, hence the purge and re-import instead of ``PYTHONPATH``.
+    """
+    import importlib
+
+    sys.path.insert(0, src)
+    for name in [m for m in sys.modules if m == "topomask" or m.startswith("topomask.")]:
+        del sys.modules[name]
+    for module, names in (("topomask.harness.resolvers", ["CONF_DIR"]),
+                          ("topomask.lit.factory", ["module_from_config"]), ("topomask.lit.optim", ["build_optimizer"]),
+                          ("topomask.model.bev.presets", ["PRESETS", "RING_CAMERAS"]),
+                          ("topomask.model.decoder", ["stack_predictions"]),
+                          ("topomask.model.targets", ["LaneTargets"]), ("topomask.raster", ["build_targets"])):
+        imported = importlib.import_module(module)
+        globals().update({name: getattr(imported, name) for name in names})
+
+
 def _child(fn_name: str, spec: dict, args: argparse.Namespace, queue: mp.Queue) -> None:
     """Run ``fn_name(spec, args)`` and put ``{"ok": result}`` or ``{"error": traceback}`` on ``queue``."""
     try:
+        if spec.get("src"):
+            _use_source(spec["src"])
         import topomask
 
         result = globals()[fn_name](spec, args)
@@ -384,18 +405,8 @@ def run_child(fn_name: str, spec: dict, args: argparse.Namespace, src: str | Non
     """
     ctx = mp.get_context("spawn")
     queue = ctx.Queue()
-    proc = ctx.Process(target=_child, args=(fn_name, spec, args, queue))
-    old = os.environ.get("PYTHONPATH")
-    if src is not None:
-        os.environ["PYTHONPATH"] = src + (os.pathsep + old if old else "")
-    try:
-        proc.start()
-    finally:
-        if src is not None:
-            if old is None:
-                os.environ.pop("PYTHONPATH")
-            else:
-                os.environ["PYTHONPATH"] = old
+    proc = ctx.Process(target=_child, args=(fn_name, spec | {"src": src}, args, queue))
+    proc.start()
     result = None
     while result is None:
         try:
