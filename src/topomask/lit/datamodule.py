@@ -31,6 +31,7 @@ from topomask.model.bev import ImagePreprocess
 from topomask.model.bev.presets import RING_CAMERAS
 from topomask.model.targets import LaneTargets
 from topomask.raster import BevGrid, build_targets
+from topomask.raster.targets import FG_BAND_PX, MASK_THICKNESS_PX
 
 LINE_KEYS = {"centerline": "lane_centerline", "lane_divider": "lane_divider"}
 
@@ -70,12 +71,14 @@ class OpenLaneV2Dataset(Dataset):
         representation: ``"centerline"`` or ``"lane_divider"``.
         augment: photometric augmentation, or ``None``.
         check_files: verify every referenced file exists on construction.
+        mask_px, band_px: target mask thickness and offset / height band radius in pixels
+            (:func:`topomask.raster.build_targets`; the paper's 4 and 4 at 0.5 m cells).
     """
 
     def __init__(self, frames: Mapping[Hashable, Mapping[str, Any]], data_root: str | os.PathLike[str], grid: BevGrid,
                  preprocess: ImagePreprocess, cameras: Sequence[str] = RING_CAMERAS, use_lidar: bool = False,
                  representation: str = "centerline", augment: PhotometricAugment | None = None,
-                 check_files: bool = True) -> None:
+                 check_files: bool = True, mask_px: int = MASK_THICKNESS_PX, band_px: float = FG_BAND_PX) -> None:
         if representation not in LINE_KEYS:
             raise ValueError(f"representation must be one of {sorted(LINE_KEYS)}, got {representation!r}")
         self.keys = sorted(frames)
@@ -83,6 +86,7 @@ class OpenLaneV2Dataset(Dataset):
         self.data_root = Path(data_root)
         self.grid, self.preprocess, self.cameras = grid, preprocess, tuple(cameras)
         self.use_lidar, self.line_key, self.augment = use_lidar, LINE_KEYS[representation], augment
+        self.mask_px, self.band_px = mask_px, band_px
         if check_files:
             for key in self.keys:
                 self._paths(key)
@@ -125,7 +129,7 @@ class OpenLaneV2Dataset(Dataset):
             if self.line_key == "lane_centerline":
                 raise ValueError(f"frame {key}: topology_lclc must be ({n}, {n}), got {topology.shape}")
             topology = np.zeros((n, n), dtype=np.float32)
-        return LaneTargets.from_frame_targets(build_targets(polylines, self.grid), topology)
+        return LaneTargets.from_frame_targets(build_targets(polylines, self.grid, self.mask_px, self.band_px), topology)
 
     def __getitem__(self, index: int) -> dict[str, Any]:
         key = self.keys[index]
@@ -191,17 +195,19 @@ class OpenLaneV2DataModule(pl.LightningDataModule):
         batch_size, num_workers, pin_memory: DataLoader settings.
         augment: photometric augmentation of the training images, or ``None``.
         seed: seed of the training shuffle (workers are seeded by ``seed_everything(workers=True)``).
+        mask_px, band_px: target mask thickness and offset / height band radius in pixels.
     """
 
     def __init__(self, train_frames: str | os.PathLike[str] | Mapping, val_frames: str | os.PathLike[str] | Mapping,
                  data_root: str | os.PathLike[str], grid: BevGrid, preprocess: ImagePreprocess,
                  cameras: Sequence[str] = RING_CAMERAS, use_lidar: bool = False, representation: str = "centerline",
                  batch_size: int = 8, num_workers: int = 0, pin_memory: bool = False,
-                 augment: PhotometricAugment | None = None, seed: int = 0) -> None:
+                 augment: PhotometricAugment | None = None, seed: int = 0, mask_px: int = MASK_THICKNESS_PX,
+                 band_px: float = FG_BAND_PX) -> None:
         super().__init__()
         self.sources = {"train": train_frames, "val": val_frames}
         self.kwargs = dict(data_root=data_root, grid=grid, preprocess=preprocess, cameras=cameras,
-                           use_lidar=use_lidar, representation=representation)
+                           use_lidar=use_lidar, representation=representation, mask_px=mask_px, band_px=band_px)
         self.batch_size, self.num_workers, self.pin_memory = batch_size, num_workers, pin_memory
         self.augment, self.seed = augment, seed
         self.datasets: dict[str, OpenLaneV2Dataset] = {}

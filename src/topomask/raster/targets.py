@@ -163,18 +163,23 @@ def rasterize_masks(polylines_rc: list[np.ndarray], grid: BevGrid, thickness: in
     return masks.astype(bool)
 
 
-def build_targets(polylines: Sequence[np.ndarray], grid: BevGrid) -> FrameTargets:
+def build_targets(polylines: Sequence[np.ndarray], grid: BevGrid, mask_px: int = MASK_THICKNESS_PX,
+                  band_px: float = FG_BAND_PX) -> FrameTargets:
     """All mask-head targets of one frame, vectorised over its instances.
 
     Args:
         polylines: L arrays ``(K_l >= 1, 3)``, ego frame (x forward, y left, z up), metres, ordered
             start to end. Parts outside the grid are allowed (only pixels inside are written).
         grid: the BEV grid.
+        mask_px: instance-mask line thickness in pixels (the paper's 4 px at 0.5 m cells = 2 m).
+        band_px: radius of the offset / height band ``M_fg`` in pixels (the paper's 4 px).
 
     Returns:
         :class:`FrameTargets` (see the module docstring for every field's definition).
     """
     polys = _validate(polylines)
+    if int(mask_px) != mask_px or mask_px < 1 or not band_px > 0:
+        raise ValueError(f"build_targets: mask_px must be an integer >= 1 and band_px > 0, got {mask_px}, {band_px}")
     height, width = grid.shape
     if not polys:
         return FrameTargets(
@@ -186,8 +191,8 @@ def build_targets(polylines: Sequence[np.ndarray], grid: BevGrid) -> FrameTarget
     starts = np.concatenate([[0], np.cumsum([len(p) for p in polys])]).astype(np.int64)
     rc = np.ascontiguousarray(grid.world_to_grid(packed[:, :2]))
     h = np.ascontiguousarray(normalize_height(packed[:, 2], grid))
-    offsets, heights, fg = _closest_point_fields(rc, h, starts, height, width, FG_BAND_PX)
-    masks = rasterize_masks([rc[starts[i]:starts[i + 1]] for i in range(len(polys))], grid)
+    offsets, heights, fg = _closest_point_fields(rc, h, starts, height, width, float(band_px))
+    masks = rasterize_masks([rc[starts[i]:starts[i + 1]] for i in range(len(polys))], grid, int(mask_px))
     beziers = normalize_bezier(fit_bezier(polys), grid).astype(np.float32)
     return FrameTargets(labels=quad_direction_labels(polys), masks=masks, offsets=offsets, heights=heights,
                         fg=fg, beziers=beziers)
