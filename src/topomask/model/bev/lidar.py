@@ -128,7 +128,8 @@ class LidarVoxelEncoder(nn.Module):
         if voxel.numel():
             per_point = self.vfe(self.point_features(points, voxel, total))
             index = voxel[:, None].expand(-1, channels)
-            dense = dense.scatter_reduce(0, index, per_point, reduce="amax", include_self=False)
+            # under autocast the VFE's Linear returns the autocast dtype (bf16): the volume takes that dtype
+            dense = dense.to(per_point.dtype).scatter_reduce(0, index, per_point, reduce="amax", include_self=False)
         return dense.view(batch, grid.z_bins, grid.height, grid.width, channels).permute(0, 4, 1, 2, 3)
 
     def forward(self, sweeps: Sequence[Tensor]) -> Tensor:
