@@ -125,8 +125,24 @@ class TopoMaskModule(pl.LightningModule):
         """Raw outputs ``{frame_key: {name: tensor}}`` of the frames of ``batch`` (:func:`raw_frame_outputs`)."""
         return raw_frame_outputs(self(batch), list(batch["keys"]), self.predict_top_k)
 
+    def _fp16_scaled(self) -> bool:
+        return self._trainer is not None and str(self.trainer.precision).startswith("16")
+
+    def configure_gradient_clipping(self, optimizer: torch.optim.Optimizer, gradient_clip_val: float | None = None,
+                                    gradient_clip_algorithm: str | None = None) -> None:
+        """Clip as Lightning does (``trainer.gradient_clip_val``, norm or value), but directly on the gradients:
+        Lightning's mixed-precision plugin refuses to clip for a fused optimizer even under bf16, where there
+        is no gradient scaler and nothing to unscale. fp16 (scaled, non-fused optimizer) keeps Lightning's path."""
+        if self._fp16_scaled() or not gradient_clip_val:
+            super().configure_gradient_clipping(optimizer, gradient_clip_val, gradient_clip_algorithm)
+        elif gradient_clip_algorithm == "value":
+            torch.nn.utils.clip_grad_value_(self.parameters(), gradient_clip_val)
+        else:
+            torch.nn.utils.clip_grad_norm_(self.parameters(), gradient_clip_val)
+
     def configure_optimizers(self) -> dict:
-        optimizer = build_optimizer(self.bev_encoder, nn.ModuleList([self.decoder, self.criterion]), self.optim)
+        optimizer = build_optimizer(self.bev_encoder, nn.ModuleList([self.decoder, self.criterion]), self.optim,
+                                    fused=not self._fp16_scaled())
         total = self.trainer.estimated_stepping_batches if self._trainer is not None else 1
         scheduler = build_scheduler(optimizer, int(total), self.optim)
         return {"optimizer": optimizer, "lr_scheduler": {"scheduler": scheduler, "interval": "step"}}

@@ -42,15 +42,23 @@ def lr_factor(step: int, total_steps: int, settings: OptimSettings) -> float:
     return poly
 
 
-def build_optimizer(encoder: nn.Module, decoder: nn.Module, settings: OptimSettings) -> torch.optim.AdamW:
-    """AdamW with two groups: ``encoder`` (backbone + BEV) at ``lr * encoder_lr_mult``, ``decoder`` at ``lr``."""
+def build_optimizer(encoder: nn.Module, decoder: nn.Module, settings: OptimSettings,
+                    fused: bool = True) -> torch.optim.AdamW:
+    """AdamW with two groups: ``encoder`` (backbone + BEV) at ``lr * encoder_lr_mult``, ``decoder`` at ``lr``.
+
+    ``fused``: PyTorch's fused kernel (CPU and CUDA), the same update as the per-parameter loop up to float
+    rounding and on CPU about 5x cheaper (that loop was the largest non-convolution part of a tiny step,
+    ``docs/model.md``); otherwise the multi-tensor (``foreach``) loop. A fused AdamW unscales fp16 gradients
+    itself, so it must not be used with a gradient scaler whose gradients are clipped before the step
+    (``TopoMaskModule`` picks it for fp32 and bf16 only)."""
     groups = [
         {"params": [p for p in decoder.parameters() if p.requires_grad], "lr": settings.lr, "name": "decoder"},
         {"params": [p for p in encoder.parameters() if p.requires_grad],
          "lr": settings.lr * settings.encoder_lr_mult, "name": "encoder"},
     ]
     groups = [g for g in groups if g["params"]]
-    return torch.optim.AdamW(groups, lr=settings.lr, weight_decay=settings.weight_decay, betas=settings.betas)
+    kind = {"fused": True} if fused else {"foreach": True}
+    return torch.optim.AdamW(groups, lr=settings.lr, weight_decay=settings.weight_decay, betas=settings.betas, **kind)
 
 
 def build_scheduler(optimizer: torch.optim.Optimizer, total_steps: int,
