@@ -28,6 +28,8 @@ defaults:
   - hydra: default
   - optional sweeps: null
   - experiment: null
+  # the CPU recipe by default (conf/recipe/cpu.yaml); recipe=tiny | recipe=paper select the others
+  - recipe: cpu
 
 # train: fit, then evaluate every output type in every topology mode (writes final_metrics.json).
 # eval: re-decode / re-score a trained run from its cached raw network outputs, never retraining.
@@ -68,7 +70,7 @@ pipeline:
   module: {_target_: topomask.harness.stack.module, _partial_: true}
   decoder: {_target_: topomask.harness.stack.decode, _partial_: true}
   ground_truth: {_target_: topomask.harness.stack.ground_truth, _partial_: true}
-  evaluator: {_target_: topomask.harness.stack.evaluate, _partial_: true}
+  evaluator: {_target_: topomask.harness.stack.evaluate, _partial_: true, range_name: '${range.name}'}
   # optional: reference predictions on the same val frames (remove it to score no baselines)
   baselines: {_target_: topomask.harness.stack.baselines, _partial_: true}
 

@@ -139,8 +139,10 @@ def baselines(gt: dict[int, float], baseline_type: str, cfg: DictConfig) -> dict
     raise ValueError(f"toy pipeline: unknown baseline {baseline_type!r}")
 
 
-def evaluate(gt: dict[int, float], pred: dict[int, float], topology: str) -> dict[str, float]:
-    """Accuracy-derived scores in [0, 1], shaped like the evaluator's output."""
+def evaluate(gt: dict[int, float], pred: dict[int, float], topology: str, range_name: str | None = None
+             ) -> dict[str, float]:
+    """Accuracy-derived scores in [0, 1], shaped like the evaluator's output (``range_name``, bound by
+    ``conf/run.yaml`` for the real evaluator's lane-raster IoU, has no meaning here)."""
     acc = float(np.mean([pred[k] == gt[k] for k in gt]))
     top = {"v1.1": 0.5, "remapped": 0.8, "fixed": 0.9}[topology] * acc
     return {"DET_l": acc, "DET_l_ch": acc**0.5, "TOP_ll": top, "OLS_l": (acc + acc**0.5 + top**0.5) / 3}

@@ -209,11 +209,13 @@ def datamodule(cfg: DictConfig) -> Any:
     from topomask.model.bev import IMAGE_PREPROCESS
 
     built = dataset(cfg)
+    targets = cfg.model.get("targets") or {}
     return OpenLaneV2DataModule(
         built["train"], built["val"], built["data_root"], bev_grid(cfg), IMAGE_PREPROCESS[cfg.data.image_preprocess],
         cameras=list(cfg.sensor.cameras), use_lidar=bool(cfg.sensor.use_lidar),
         representation=cfg.data.representation, batch_size=int(cfg.data.batch_size),
         num_workers=int(cfg.data.num_workers), pin_memory=bool(cfg.data.pin_memory), seed=int(cfg.seed),
+        mask_px=int(targets.get("mask_px", 4)), band_px=float(targets.get("band_px", 4.0)),
     )
 
 
@@ -238,7 +240,13 @@ def decode(raw: Mapping[Any, Mapping[str, Any]], output_type: str, decode: Mappi
     return submission(raw, bev_grid(cfg), output_type, options, use_offset, use_height)
 
 
-def evaluate(gt: Any, pred: Any, topology: str) -> dict[str, Any]:
+def evaluate(gt: Any, pred: Any, topology: str, range_name: str | None = None) -> dict[str, Any]:
+    """The OpenLane-V2 metrics of ``pred`` in the ``topology`` mode, plus ``IoU_lane`` (the lane-raster IoU of
+    :mod:`topomask.metrics.raster_iou`, graded where DET_l is still 0) when ``range_name`` is given."""
     from topomask.metrics import evaluate as evaluate_metrics
+    from topomask.metrics.raster_iou import lane_raster_iou, raster_iou_grid
 
-    return evaluate_metrics(gt, pred, topology=topology)
+    result = dict(evaluate_metrics(gt, pred, topology=topology))
+    if range_name is not None:
+        result["IoU_lane"] = lane_raster_iou(gt, pred, raster_iou_grid(range_name))
+    return result

@@ -8,21 +8,23 @@ import pandas as pd
 
 from topomask.baselines import BASELINE_TYPES
 
-PRINTED_METRICS = ("DET_l", "DET_l_ch", "TOP_ll", "OLS_l")
+PRINTED_METRICS = ("DET_l", "DET_l_ch", "TOP_ll", "OLS_l", "IoU_lane")
 
 
 def results_table(metrics: dict[str, dict[str, dict[str, Any]]]) -> str:
     """Rows: output type x topology mode, the learned outputs first, then the baselines (empty, constant,
     retrieval: :mod:`topomask.baselines`, scored on the same val frames); columns: DET_l, DET_l_ch,
-    TOP_ll, OLS_l (x100, 1 decimal). Records without baselines show the learned rows only."""
+    TOP_ll, OLS_l and the lane-raster IoU ``IoU_lane`` where the record has it (x100, 1 decimal). Records
+    without baselines show the learned rows only."""
     learned = [o for o in metrics if o not in BASELINE_TYPES]
     baselines = [o for o in BASELINE_TYPES if o in metrics]
     rows = []
     for output_type in learned + baselines:
         for mode, values in metrics[output_type].items():
             label = f"{output_type} (baseline)" if output_type in baselines else output_type
-            rows.append({"output": label, "topology": mode} | {m: values.get(m) for m in PRINTED_METRICS})
+            rows.append({"output": label, "topology": mode} | {m: values[m] for m in PRINTED_METRICS if m in values})
     if not rows:
         return "(no metrics)"
     frame = pd.DataFrame(rows).set_index(["output", "topology"])
+    frame = frame[[m for m in PRINTED_METRICS if m in frame.columns]]
     return (frame.astype(float) * 100).round(1).to_string(float_format=lambda v: f"{v:.1f}")
