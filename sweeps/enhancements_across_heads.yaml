@@ -7,6 +7,7 @@ hydra:
   mode: MULTIRUN
   sweeper:
     params:
+      sensor: camera         # a camera-only table of the paper (the CPU recipe default is camera_lidar)
       experiment: enh_aux_bezier,enh_ml1m,enh_bda
 report:
   name: enhancements_across_heads

@@ -10,6 +10,7 @@ hydra:
   mode: MULTIRUN
   sweeper:
     params:
+      sensor: camera         # a camera-only table of the paper (the CPU recipe default is camera_lidar)
       decode.use_offset: false,true
       decode.use_height: false,true
 report:

@@ -11,6 +11,7 @@ hydra:
   mode: MULTIRUN
   sweeper:
     params:
+      sensor: camera         # a camera-only table of the paper (the CPU recipe default is camera_lidar)
       heads.offset: false,true
       heads.height: false,true
 report:

@@ -7,6 +7,7 @@ hydra:
   mode: MULTIRUN
   sweeper:
     params:
+      sensor: camera         # a camera-only table of the paper (the CPU recipe default is camera_lidar)
       split: near
 report:
   name: near_split_comparison

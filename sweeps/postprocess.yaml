@@ -7,6 +7,7 @@ hydra:
   mode: MULTIRUN
   sweeper:
     params:
+      sensor: camera         # a camera-only table of the paper (the CPU recipe default is camera_lidar)
       decode.postprocess: none,p2,p3,arc,p3_arc,p4_arc
 report:
   name: postprocess

@@ -7,6 +7,7 @@ hydra:
   mode: MULTIRUN
   sweeper:
     params:
+      sensor: camera         # a camera-only table of the paper (the CPU recipe default is camera_lidar)
       split: original,near,farA,farB,farC
 report:
   name: split_wise

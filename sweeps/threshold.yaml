@@ -7,6 +7,7 @@ hydra:
   mode: MULTIRUN
   sweeper:
     params:
+      sensor: camera         # a camera-only table of the paper (the CPU recipe default is camera_lidar)
       decode.tau: 0.01,0.1,0.2,0.3,0.4,0.5,0.6,0.7,0.8,0.9,0.95
 report:
   name: threshold

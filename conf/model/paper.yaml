@@ -29,3 +29,6 @@ optim:
   warmup_ratio: 0.3333333333
   poly_power: 0.9
 predict_top_k: 100          # raw outputs keep the 100 most confident queries per frame
+targets:                    # raster targets: the paper's 4 px mask width and 4 px M_fg band at 0.5 m cells
+  mask_px: 4
+  band_px: 4.0

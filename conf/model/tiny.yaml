@@ -27,3 +27,6 @@ optim:
   warmup_ratio: 0.3333333333
   poly_power: 0.9
 predict_top_k: null         # raw outputs keep every query
+targets:                    # raster targets (topomask.raster.build_targets): the paper's 4 px mask and band
+  mask_px: 4
+  band_px: 4.0

@@ -23,21 +23,23 @@ def test_eval_time_keys_do_not_change_the_training_hash() -> None:
 
 def test_training_keys_change_the_training_hash() -> None:
     base = _hashes()[0]
-    for override in ("split=near", "seed=1", "range=r100", "trainer.max_steps=7", "sensor=camera_lidar"):
+    for override in ("split=near", "seed=1", "range=r100", "trainer.max_steps=7", "sensor=camera", "recipe=tiny"):
         assert _hashes(override)[0] != base, override
 
 
 def test_the_same_training_is_shared_between_tables() -> None:
-    """split_wise(original) == sensor table(original, camera, r50) == the default run."""
+    """split_wise(original) == sensor table(original, camera, r50) == the default run with sensor=camera (the
+    camera-only tables pin the sensor; the CPU recipe's default is camera_lidar)."""
     split_wise = {c.cfg.split.name: train_hash(c.cfg) for c in sweep_cells("split_wise")}
     sensor = {
         (c.cfg.split.name, c.cfg.sensor.name, c.cfg.range.name): train_hash(c.cfg)
         for c in sweep_cells("sensor_modalities_long_range")
     }
     thresholds = {train_hash(c.cfg) for c in sweep_cells("threshold")}
-    assert split_wise["original"] == sensor[("original", "camera", "r50")] == _hashes()[0]
+    camera_default = _hashes("sensor=camera")[0]
+    assert split_wise["original"] == sensor[("original", "camera", "r50")] == camera_default != _hashes()[0]
     assert split_wise["near"] == sensor[("near", "camera", "r50")]
-    assert thresholds == {_hashes()[0]}
+    assert thresholds == {camera_default}
 
 
 def test_override_order_and_explicit_defaults_do_not_matter() -> None:

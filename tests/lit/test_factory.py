@@ -18,7 +18,7 @@ def composed(*overrides: str):
 @pytest.mark.parametrize("overrides,attention,bezier,lidar,cost_reg", [
     (["model=tiny", "attention=ma", "matcher=mm", "heads=base", "sensor=camera_lidar"], "ma", False, True, 0.0),
     (["model=tiny", "attention=bda", "matcher=ml1m", "heads=default", "sensor=camera"], "bda", True, False, 5.0),
-    (["model=paper", "bev=paper", "attention=bda", "matcher=ml1m", "heads.offset=false"], "bda", True, False, 5.0),
+    (["recipe=paper", "attention=bda", "matcher=ml1m", "heads.offset=false"], "bda", True, False, 5.0),
 ])
 def test_module_from_composed_config(overrides, attention, bezier, lidar, cost_reg) -> None:
     cfg = composed(*overrides)
@@ -27,7 +27,7 @@ def test_module_from_composed_config(overrides, attention, bezier, lidar, cost_r
     assert module.bev_encoder.use_lidar == lidar
     assert module.criterion.matcher.cost_bezier == cost_reg
     assert module.decoder.offset_head == ("heads.offset=false" not in overrides)
-    assert module.decoder.decoder.query_feat.num_embeddings == (200 if "model=paper" in overrides else 20)
+    assert module.decoder.decoder.query_feat.num_embeddings == (200 if "recipe=paper" in overrides else 20)
 
 
 def test_composed_invalid_switches_fail_clearly() -> None:
