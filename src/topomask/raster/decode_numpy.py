@@ -123,7 +123,14 @@ def _sort_by_direction(pts: np.ndarray, label: int) -> np.ndarray:
 @numba.njit(cache=True)
 def _regularize(pts: np.ndarray, label: int, n_lines: int, degree: int, arc: bool, fit_height: bool,
                 n_points: int, n_dense: int, out: np.ndarray) -> None:
-    """Proposals ``pts`` (K >= 1, 3) in ego metres -> ``out`` (n_points, 3): fit, sample, resample, sort."""
+    """Proposals ``pts`` (K >= 1, 3) in ego metres -> ``out`` (n_points, 3): fit, sample, resample, sort.
+
+    The height surface is fitted on the proposals and evaluated at each sample's position clamped to the
+    proposals' bounding box, and the result is clamped to the proposals' height range: a cubic in x and y
+    fitted across a narrow box (a lane along y spans a few pixels in x) extrapolated to heights of 1e3-1e8 m
+    on 1.6 % of the lanes of a CPU-trained model, and an ill-conditioned fit (x and y nearly collinear along a
+    diagonal lane) still reached 160 m inside the box.
+    """
     k_pts = pts.shape[0]
     if degree == 0:
         ordered = _sort_by_direction(pts, label)
@@ -145,6 +152,7 @@ def _regularize(pts: np.ndarray, label: int, n_lines: int, degree: int, arc: boo
     yc, ys = _centre_scale(pts[:, 1])
     if fit_height:
         cz = _fit_surface((pts[:, 0] - xc) / xs, (pts[:, 1] - yc) / ys, pts[:, 2], z_deg)
+        z_lo, z_hi = pts[:, 2].min(), pts[:, 2].max()
     m = n_dense if arc else n_points
     samples = np.empty((m, 3))
     for k in range(m):
@@ -156,13 +164,13 @@ def _regularize(pts: np.ndarray, label: int, n_lines: int, degree: int, arc: boo
             w *= tn
         samples[k, along] = tc + ts * tn
         samples[k, 1 - along] = uu
-        if fit_height:
-            xn = (samples[k, 0] - xc) / xs
-            yn = (samples[k, 1] - yc) / ys
+        if fit_height:  # inside the proposals' bounding box (docstring)
+            xn = min(max((samples[k, 0] - xc) / xs, -1.0), 1.0)
+            yn = min(max((samples[k, 1] - yc) / ys, -1.0), 1.0)
             zz = cz[0]
             for i in range(1, HEIGHT_SURFACE_DEGREE + 1):
                 zz += cz[i] * xn**i + cz[HEIGHT_SURFACE_DEGREE + i] * yn**i
-            samples[k, 2] = zz
+            samples[k, 2] = min(max(zz, z_lo), z_hi)
         else:
             samples[k, 2] = pts[0, 2]
     if arc:

@@ -123,7 +123,10 @@ def _regularize(points: np.ndarray, label: int, n_lines: int, has_heights: bool,
             return np.concatenate([np.ones((len(x), 1)), x[:, None] ** powers, y[:, None] ** powers], axis=1)
 
         surface, *_ = np.linalg.lstsq(design(points[:, 0], points[:, 1]), points[:, 2], rcond=None)
-        z_s = design(x_s, y_s) @ surface
+        # evaluated inside the proposals' bounding box: no extrapolation of the cubic surface
+        z_s = design(np.clip(x_s, points[:, 0].min(), points[:, 0].max()),
+                     np.clip(y_s, points[:, 1].min(), points[:, 1].max())) @ surface
+        z_s = np.clip(z_s, points[:, 2].min(), points[:, 2].max())  # and within the proposals' heights
     else:
         z_s = np.full(len(t_s), options.z_fallback)
     samples = np.stack([x_s, y_s, z_s], axis=1)

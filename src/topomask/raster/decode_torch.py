@@ -139,7 +139,11 @@ def _fit_and_sample(pts: torch.Tensor, group: torch.Tensor, labels: torch.Tensor
         z_deg = torch.clamp(torch.minimum(n_lines - 1, torch.full_like(n_lines, HEIGHT_SURFACE_DEGREE)), min=0)
         power_of = torch.cat([torch.zeros(1, device=dev), p_idx, p_idx]).to(n_lines.dtype)
         cz = _solve_masked(gram, rz, power_of[None, :] <= z_deg[:, None], count)
-        z_s = (features((x_s - xc[:, None]) / xs[:, None], (y_s - yc[:, None]) / ys[:, None]) * cz[:, None]).sum(-1)
+        # evaluated inside the proposals' bounding box: no extrapolation of the cubic surface
+        xn, yn = ((x_s - xc[:, None]) / xs[:, None]).clamp(-1, 1), ((y_s - yc[:, None]) / ys[:, None]).clamp(-1, 1)
+        zc, zs = _centre_scale(pts[:, 2], group, n_q)  # and within the proposals' heights
+        z_s = torch.minimum(torch.maximum((features(xn, yn) * cz[:, None]).sum(-1), (zc - zs)[:, None]),
+                            (zc + zs)[:, None])
     else:
         z_s = torch.full_like(x_s, z_fallback)
     samples = torch.stack([x_s, y_s, z_s], dim=-1)
