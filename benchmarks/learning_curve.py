@@ -74,6 +74,7 @@ class CurvePoints(pl.Callback):
         self.train_s += time.perf_counter() - self._resumed
         start = time.perf_counter()
         metrics = self.score(trainer, pl_module)
+        trainer.should_stop = step >= max(self.steps)
         loss = float(trainer.callback_metrics.get("train/loss", float("nan")))
         eval_s = time.perf_counter() - start
         print(f"step {step:5d}  train {self.train_s / 60:5.1f} min  loss {loss:7.2f}  eval {eval_s:4.0f} s  "
@@ -122,15 +123,18 @@ def baseline_rows(cfg: DictConfig, gt: dict) -> list[dict[str, Any]]:
     return [{"output": name, **scores(gt, stack.baselines(gt, baseline_type=name, cfg=cfg), cfg)} for name in BASELINES]
 
 
-def run_curve(overrides: list[str], steps: list[int], stride: int,
-              baselines: bool = True) -> tuple[list[dict], list[dict], DictConfig]:
-    cfg = composed([*overrides, f"trainer.max_steps={max(steps)}"])
+def run_curve(overrides: list[str], steps: list[int], stride: int, baselines: bool = True,
+              schedule: int | None = None) -> tuple[list[dict], list[dict], DictConfig]:
+    """One training run scored after each of ``steps``; ``schedule`` is the run's length for the learning-rate
+    schedule (default ``max(steps)``: training ends there; a longer schedule stops early at ``max(steps)``)."""
+    schedule = max(schedule or 0, max(steps))
+    cfg = composed([*overrides, f"trainer.max_steps={schedule}"])
     pl.seed_everything(int(cfg.seed), workers=True, verbose=False)
     datamodule = stack.datamodule(cfg)
     module = stack.module(cfg)
     score, gt = val_scorer(cfg, datamodule, stride)
     points = CurvePoints(steps, score)
-    trainer = pl.Trainer(accelerator="cpu", devices=1, max_steps=max(steps), precision=cfg.trainer.precision,
+    trainer = pl.Trainer(accelerator="cpu", devices=1, max_steps=schedule, precision=cfg.trainer.precision,
                          gradient_clip_val=cfg.trainer.gradient_clip_val, logger=False, enable_checkpointing=False,
                          enable_progress_bar=False, enable_model_summary=False, limit_val_batches=0,
                          num_sanity_val_steps=0, callbacks=[points])
@@ -182,6 +186,9 @@ def main() -> None:
     parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
                         help="extra Hydra overrides of the run config (default: the run config's recipe)")
     parser.add_argument("--val-stride", type=int, default=1, help="score every n-th val keyframe")
+    parser.add_argument("--schedule", type=int, default=None,
+                        help="learning-rate schedule length in steps (default: max(--steps)); training stops at "
+                             "max(--steps), so a shorter run can follow a longer run's schedule")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--no-baselines", action="store_true", help="skip the baselines (quick curves)")
     parser.add_argument("--out", type=Path, default=Path(".cache/learning_curve"))
@@ -191,7 +198,7 @@ def main() -> None:
     for sensor in args.sensors:
         overrides = [f"sensor={sensor}", *args.set]
         print(f"== {' '.join(overrides)}", flush=True)
-        curve, base, _ = run_curve(overrides, sorted(args.steps), args.val_stride, not args.no_baselines)
+        curve, base, _ = run_curve(overrides, sorted(args.steps), args.val_stride, not args.no_baselines, args.schedule)
         rows += [{"sensor": sensor, **r} for r in curve]
         bases += [{"sensor": sensor, **b} for b in base]
     frame, baselines = pd.DataFrame(rows), pd.DataFrame(bases)

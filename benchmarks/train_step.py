@@ -83,6 +83,20 @@ def lanes(count: int, grid) -> LaneTargets:
     return LaneTargets.from_frame_targets(build_targets(lines, grid), topology)
 
 
+def lidar_sweeps(batch: int, grid, points: int = 40000) -> list[torch.Tensor]:
+    """``batch`` random sweeps ``(P, 4)`` over the grid's extent: ground returns near z = 0 and a fifth of the
+    points up to 3 m above it, intensities 0..255 (about the synthetic world's point count per sweep)."""
+    gen = torch.Generator().manual_seed(0)
+    sweeps = []
+    for _ in range(batch):
+        xy = torch.rand(points, 2, generator=gen) * torch.tensor([grid.x_max - grid.x_min, grid.y_max - grid.y_min])
+        xy += torch.tensor([grid.x_min, grid.y_min])
+        z = torch.where(torch.rand(points, generator=gen) < 0.8, 0.05 * torch.randn(points, generator=gen),
+                        3.0 * torch.rand(points, generator=gen))
+        sweeps.append(torch.cat([xy, z[:, None], 255.0 * torch.rand(points, 1, generator=gen)], 1))
+    return sweeps
+
+
 def config(preset: str, attention: str) -> dict:
     load = lambda group, name: OmegaConf.to_container(OmegaConf.load(CONF_DIR / group / f"{name}.yaml"))  # noqa: E731
     return {"model": load("model", preset), "attention": load("attention", attention),
@@ -140,9 +154,10 @@ def run_cell(spec: dict, args: argparse.Namespace) -> dict:
 # --profile: where one step goes, per part
 
 
-PARTS = ("input checks", "backbone (ResNet-18 + FPN)", "lift + voxel pooling", "BEV collapse + neck",
-         "pixel decoder", "transformer decoder + heads + topology", "matcher", "losses (criterion - matcher)")
-FORWARD_PARTS = PARTS[1:6]
+PARTS = ("input checks", "backbone (ResNet-18 + FPN)", "lift + voxel pooling", "LiDAR voxel encoder",
+         "BEV collapse + neck", "pixel decoder", "transformer decoder + heads + topology", "matcher",
+         "losses (criterion - matcher)")
+FORWARD_PARTS = PARTS[1:7]
 
 
 def apply_overrides(cfg: dict, overrides: list[str]) -> dict:
@@ -221,7 +236,13 @@ def staged_step(module, batch, optimizer, autocast, times: dict[str, float]) -> 
         voxels = timed("lift + voxel pooling", lift_pool)
         voxels_in = _cut(voxels)
         stages.append(("lift + voxel pooling", voxels, voxels_in))
-        bev = timed("BEV collapse + neck", lambda: enc.neck(enc.collapse(voxels_in.flatten(1, 2))))
+        fused = voxels_in
+        if enc.lidar is not None:
+            lidar = timed("LiDAR voxel encoder", lambda: enc.lidar(batch["lidar"]))
+            lidar_in = _cut(lidar)
+            stages.append(("LiDAR voxel encoder", lidar, lidar_in))
+            fused = torch.cat([voxels_in, lidar_in.to(voxels_in)], 1)
+        bev = timed("BEV collapse + neck", lambda: enc.neck(enc.collapse(fused.flatten(1, 2))))
         bev_in = _cut(bev)
         stages.append(("BEV collapse + neck", bev, bev_in))
         pix = timed("pixel decoder", lambda: dec.pixel_decoder(list(bev_in)))
@@ -269,8 +290,9 @@ def profile_cell(spec: dict, args: argparse.Namespace) -> dict:
     module = module_from_config(cfg)
     grid = module.bev_encoder.grid
     intrinsics, cam_to_ego = rig(args.batch or 2, tuple(args.image_hw))
+    lidar = lidar_sweeps(args.batch or 2, grid) if cfg["sensor"].get("use_lidar") else None
     batch = {"images": torch.rand(args.batch or 2, len(RING_CAMERAS), 3, *args.image_hw),
-             "intrinsics": intrinsics, "cam_to_ego": cam_to_ego, "lidar": None,
+             "intrinsics": intrinsics, "cam_to_ego": cam_to_ego, "lidar": lidar,
              "targets": [lanes(args.lanes, grid) for _ in range(args.batch or 2)]}
     optimizer = build_optimizer(module.bev_encoder, module.decoder, module.optim)
     dtype = PRECISIONS[spec["precision"]]

@@ -5,4 +5,4 @@ defaults:
   - cpu
   - _self_
 precision: bf16-mixed
-max_steps: 1600
+max_steps: 1500
