@@ -17,7 +17,10 @@ import pytest
 
 import topomask.report as report
 
-ARGS = ["data=synthetic_tiny", "trainer.max_steps=2", "checkpoint_every_n_steps=1", "trainer.enable_progress_bar=false"]
+# sensor=camera: the threshold table below pins it (a camera-only paper table); the recipe's default camera+LiDAR
+# path runs end to end through the harness in tests/test_generalization.py
+ARGS = ["data=synthetic_tiny", "sensor=camera", "trainer.max_steps=2", "checkpoint_every_n_steps=1",
+        "trainer.enable_progress_bar=false"]
 METRICS = {"DET_l", "DET_l_ch", "TOP_ll", "OLS_l"}
 
 

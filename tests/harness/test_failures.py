@@ -14,7 +14,7 @@ import topomask.report as report
 def test_failed_job_is_reported_the_sweep_goes_on_and_a_rerun_retries(
     tmp_path: Path, toy_runs: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    sweep = ["-m", "split=original,near,farA", "+toy.fail_split=near", *TOY]
+    sweep = ["-m", "split=original,near,farA", "sensor=camera", "+toy.fail_split=near", *TOY]  # split_wise pins camera
     proc = run_cli(sweep, tmp_path)
     log = proc.stdout + proc.stderr
     assert "job split=near" in log and "toy failure requested for split near" in log
