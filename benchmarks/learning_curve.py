@@ -40,8 +40,6 @@ from topomask.harness import stack
 from topomask.harness.resolvers import CONF_DIR, register_resolvers
 from topomask.lit.datamodule import collate
 from topomask.lit.module import raw_frame_outputs
-from topomask.metrics import evaluate
-from topomask.metrics.raster_iou import lane_raster_iou, raster_iou_grid
 
 METRICS = ("DET_l", "DET_l_ch", "TOP_ll", "OLS_l", "IoU_lane")
 OUTPUTS = ("bezier", "mask", "fusion")
@@ -87,9 +85,8 @@ class CurvePoints(pl.Callback):
 
 def scores(gt: dict, submission: dict, cfg: DictConfig) -> dict[str, float]:
     """The OpenLane-V2 metrics (v1.1 topology) and the lane-raster IoU of one submission."""
-    result = evaluate(gt, submission, topology="v1.1")
-    return {**{m: float(result[m]) for m in METRICS[:-1]},
-            "IoU_lane": lane_raster_iou(gt, submission, raster_iou_grid(cfg.range.name))}
+    result = stack.evaluate(gt, submission, topology="v1.1", range_name=cfg.range.name)
+    return {m: float(result[m]) for m in METRICS}
 
 
 def val_scorer(cfg: DictConfig, datamodule: Any, stride: int) -> Any:

@@ -207,6 +207,7 @@ def bev_grid(cfg: DictConfig) -> Any:
 def datamodule(cfg: DictConfig) -> Any:
     from topomask.lit.datamodule import OpenLaneV2DataModule
     from topomask.model.bev import IMAGE_PREPROCESS
+    from topomask.raster.targets import FG_BAND_PX, MASK_THICKNESS_PX
 
     built = dataset(cfg)
     targets = cfg.model.get("targets") or {}
@@ -215,7 +216,7 @@ def datamodule(cfg: DictConfig) -> Any:
         cameras=list(cfg.sensor.cameras), use_lidar=bool(cfg.sensor.use_lidar),
         representation=cfg.data.representation, batch_size=int(cfg.data.batch_size),
         num_workers=int(cfg.data.num_workers), pin_memory=bool(cfg.data.pin_memory), seed=int(cfg.seed),
-        mask_px=int(targets.get("mask_px", 4)), band_px=float(targets.get("band_px", 4.0)),
+        mask_px=int(targets.get("mask_px", MASK_THICKNESS_PX)), band_px=float(targets.get("band_px", FG_BAND_PX)),
     )
 
 

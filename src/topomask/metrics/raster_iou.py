@@ -13,33 +13,27 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-import cv2
 import numpy as np
 
+from topomask.gt.ranges import get_range
 from topomask.raster.grid import BevGrid
+from topomask.raster.targets import rasterize_masks
 
 
 def raster_iou_grid(range_name: str = "r50") -> BevGrid:
-    """The grid the IoU is drawn on: the evaluation range (r50: x ±50 m, y ±25 m; r100: ±100 m, ±50 m) at
-    0.5 m cells, independent of any model's BEV grid."""
-    extents = {"r50": (50.0, 25.0), "r100": (100.0, 50.0)}
-    if range_name not in extents:
-        raise ValueError(f"lane_raster_iou: unknown range {range_name!r}; valid: {sorted(extents)}")
-    x, y = extents[range_name]
-    return BevGrid(x_min=-x, x_max=x, y_min=-y, y_max=y, resolution=0.5)
+    """The grid the IoU is drawn on: the GT range box (:func:`topomask.gt.ranges.get_range`; r50: x ±50 m,
+    y ±25 m) at 0.5 m cells, independent of any model's BEV grid."""
+    box = get_range(range_name)
+    return BevGrid(x_min=-box.half_x, x_max=box.half_x, y_min=-box.half_y, y_max=box.half_y, resolution=0.5)
 
 
 def _union_mask(lanes: list[np.ndarray], grid: BevGrid, width_px: int) -> np.ndarray:
-    """Bool ``(H, W)`` union of the lanes ``(K, >=2)`` (ego x, y metres) drawn ``width_px`` wide."""
-    mask = np.zeros(grid.shape, dtype=np.uint8)
-    shift = 4
-    for points in lanes:
-        rc = grid.world_to_grid(np.asarray(points, dtype=np.float64)[:, :2])
-        if len(rc) == 1:
-            rc = np.concatenate([rc, rc])
-        pts = np.rint(np.clip(rc[:, ::-1], -1e5, 1e5) * (1 << shift)).astype(np.int32).reshape(1, -1, 2)
-        cv2.polylines(mask, pts, False, 1, thickness=width_px, lineType=cv2.LINE_8, shift=shift)
-    return mask.astype(bool)
+    """Bool ``(H, W)`` union of the lanes ``(K, >=2)`` (ego x, y metres) drawn ``width_px`` wide, with the
+    target rasteriser (:func:`topomask.raster.targets.rasterize_masks`)."""
+    if not lanes:
+        return np.zeros(grid.shape, dtype=bool)
+    rc = [grid.world_to_grid(np.asarray(points, dtype=np.float64)[:, :2]) for points in lanes]
+    return rasterize_masks(rc, grid, width_px).any(axis=0)
 
 
 def lane_raster_iou(gt: Mapping[Any, Mapping[str, Any]], pred: Mapping[str, Any], grid: BevGrid | None = None,
