@@ -88,17 +88,36 @@ def write_case(folder: Path, n_frames: int) -> None:
     (folder / "pred.pkl").write_bytes(pickle.dumps(pred, protocol=4))
 
 
-def setup_devkit(venv: Path) -> None:
-    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
+def run_checked(command: list[str], what: str) -> None:
+    """Run ``command``; on failure raise RuntimeError with ``what``, the command and the tail of its output."""
+    done = subprocess.run(command, capture_output=True, text=True)
+    if done.returncode:
+        tail = (done.stdout + done.stderr)[-3000:]
+        raise RuntimeError(f"{what} failed (exit {done.returncode}): {' '.join(command)}\n{tail}")
+
+
+def setup_devkit(venv: Path) -> float:
+    """Create (or complete) the devkit side venv: :data:`DEVKIT_PINS`, then ``openlanev2==2.1.0 --no-deps``.
+
+    Returns:
+        The seconds it took.
+
+    Raises:
+        RuntimeError: venv creation or a pip install failed (the message holds pip's output tail).
+    """
+    start = time.perf_counter()
+    run_checked([sys.executable, "-m", "venv", str(venv)], "creating the devkit venv")
     pip = [str(venv / "bin" / "python"), "-m", "pip", "install", "-q"]
-    subprocess.run([*pip, *DEVKIT_PINS], check=True)
-    subprocess.run([*pip, "--no-deps", "openlanev2==2.1.0"], check=True)
-    print(f"devkit venv ready: {venv}")
+    run_checked([*pip, *DEVKIT_PINS], "installing the devkit's pins")
+    run_checked([*pip, "--no-deps", "openlanev2==2.1.0"], "installing openlanev2==2.1.0")
+    seconds = time.perf_counter() - start
+    print(f"devkit venv ready: {venv} ({seconds:.0f} s)")
+    return seconds
 
 
 def run_devkit(python: Path, gt_path: Path, pred_path: Path) -> dict:
-    out = subprocess.run([str(python), str(REPO / "benchmarks" / "_devkit_runner.py"), str(gt_path), str(pred_path)],
-                         capture_output=True, text=True, check=True)
+    out = subprocess.run([str(python), str(REPO / "benchmarks" / "_devkit_runner.py"), "score", str(gt_path),
+                          str(pred_path)], capture_output=True, text=True, check=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -179,7 +198,10 @@ def main() -> None:
         write_case(args.write_case, args.frames)
         return
     if args.setup_devkit:
-        setup_devkit(args.devkit_venv)
+        try:
+            setup_devkit(args.devkit_venv)
+        except RuntimeError as exc:
+            sys.exit(str(exc))
         return
     python = args.devkit_venv / "bin" / "python"
     if not args.skip_devkit and not python.exists():

@@ -1,78 +1,49 @@
-"""Round trip through the unmodified official devkit (openlanev2 2.1.0 under NumPy 1.23) in a side venv.
+"""Round trip through the unmodified official devkit (openlanev2 2.1.0 under NumPy 1.23) in its side venv.
 
-The devkit cannot be installed in the project venv (it pins ``numpy<1.24``, ``shapely==2.0.0``). Where a
-side venv with it exists (``$TOPOMASK_DEVKIT_VENV``, default ``.cache/devkit-venv``, which
-``benchmarks/evaluate_speed.py`` creates), our collected pickles must load there, pass its format
-checker and score 1.0 as predictions of themselves (on the first ``SCORED_FRAMES`` frames of each part:
-the devkit's pure-Python Frechet distance takes minutes for all 128). Elsewhere ``test_gt_real.py`` checks the spec.
+The devkit cannot be installed in the project venv (it pins ``numpy<1.24``, ``shapely<2.1``); it runs in the
+side venv of ``tests/devkit.py``, which is built where it is missing (a failed build fails the test; it never
+skips). Our collected pickles must load there with the official dtypes, and our GT as a submission must pass
+its ``check_results`` and score 1.0 (on the first ``SCORED_FRAMES`` frames of each part: the devkit's
+pure-Python Frechet distance takes minutes for all 128).
 """
 
 from __future__ import annotations
 
-import json
-import os
-import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from tests.devkit import devkit_check, devkit_describe, devkit_python, devkit_score
 from topomask.gt import read_collection
-from topomask.gt.formats import dumps_portable
+from topomask.metrics import write_submission
 
-REPO = Path(__file__).resolve().parents[2]
 SCORED_FRAMES = 3
-DEVKIT_VENV = Path(os.environ.get("TOPOMASK_DEVKIT_VENV", REPO / ".cache" / "devkit-venv"))
 
-SCRIPT = """
-import importlib, json, sys, types
-stub = types.ModuleType("ortools.graph.pywrapgraph")  # only the devkit's 3D-lane F-score needs ortools
-graph = types.ModuleType("ortools.graph"); graph.pywrapgraph = stub
-ortools = types.ModuleType("ortools"); ortools.graph = graph
-sys.modules.update({"ortools": ortools, "ortools.graph": graph, "ortools.graph.pywrapgraph": stub})
-import numpy as np
-from openlanev2.centerline.io import io
-from openlanev2.centerline.preprocessing.check import check_results
-ev = importlib.import_module("openlanev2.centerline.evaluation.evaluate")
-ev.f1.bench_one_submit = lambda gts, preds: 0.0
-gt = io.pickle_load(sys.argv[1])
-pred = io.pickle_load(sys.argv[2])
-check_results(pred)
-frame = next(iter(gt.values()))
-lane = frame["annotation"]["lane_centerline"][0]
-keep = list(gt)[: int(sys.argv[3])]  # the devkit's pure-Python Frechet is slow: score a few frames
-pred["results"] = {k: pred["results"][k] for k in keep}
-score = ev.evaluate({k: gt[k] for k in keep}, pred, verbose=False)["OpenLane-V2 Score"]
-print(json.dumps({"numpy": np.__version__, "frames": len(gt), "points": list(lane["points"].shape),
-                  "dtype": str(lane["points"].dtype), "topology": str(frame["annotation"]["topology_lclc"].dtype),
-                  **{k: float(score[k]) for k in ("DET_l", "TOP_ll")}}))
-"""
+
+def gt_as_submission(gt: dict) -> dict:
+    """A submission whose predictions are the GT lanes (confidence 1) and topology."""
+    results = {key: {"predictions": {
+        "lane_centerline": [{"id": it["id"], "points": it["points"], "confidence": 1.0}
+                            for it in frame["annotation"]["lane_centerline"]],
+        "traffic_element": [],
+        "topology_lclc": frame["annotation"]["topology_lclc"].astype(np.float32),
+        "topology_lcte": frame["annotation"]["topology_lcte"].astype(np.float32)}} for key, frame in gt.items()}
+    return {"method": "topomask GT", "e2e": True, "team": "topomask", "authors": ["topomask"], "e-mail": "-",
+            "institution / company": "-", "country / region": "DE", "results": results}
 
 
 @pytest.mark.parametrize("real_gt", ["r50"], indirect=True)
 def test_collections_load_check_and_score_one_in_the_official_devkit(real_gt, tmp_path: Path) -> None:
-    python = DEVKIT_VENV / "bin" / "python"
-    if not python.is_file():
-        pytest.skip(f"no devkit side venv at {DEVKIT_VENV} (create it with benchmarks/evaluate_speed.py)")
+    devkit_python()  # builds the side venv before the GT is needed, and fails (never skips) if it cannot
     result, _ = real_gt
     for part, path in result.collections.items():
         gt = read_collection(path)
-        results = {key: {"predictions": {
-            "lane_centerline": [{"id": it["id"], "points": it["points"], "confidence": 1.0}
-                                for it in frame["annotation"]["lane_centerline"]],
-            "traffic_element": [],
-            "topology_lclc": frame["annotation"]["topology_lclc"].astype(np.float32),
-            "topology_lcte": frame["annotation"]["topology_lcte"].astype(np.float32)}} for key, frame in gt.items()}
-        submission = {"method": "topomask GT", "authors": ["topomask"], "e-mail": "-", "institution / company": "-",
-                      "country / region": "DE", "results": results}
-        pred_path = tmp_path / f"pred_{part}.pkl"
-        pred_path.write_bytes(dumps_portable(submission))
-        (tmp_path / "run.py").write_text(SCRIPT)
-        run = subprocess.run([str(python), str(tmp_path / "run.py"), str(path), str(pred_path), str(SCORED_FRAMES)],
-                             capture_output=True, text=True, timeout=600)
-        assert run.returncode == 0, run.stderr[-3000:]
-        out = json.loads(run.stdout.strip().splitlines()[-1])
-        assert out["numpy"].startswith("1.") and out["frames"] == len(gt)
-        assert out["points"] == [201 if part == "train" else 11, 3] and out["dtype"] == "float32"
-        assert out["topology"] == "int8"
-        assert out["DET_l"] == pytest.approx(1.0) and out["TOP_ll"] == pytest.approx(1.0), out
+        loaded = devkit_describe(path)
+        assert loaded["numpy"].startswith("1.") and loaded["frames"] == len(gt)
+        assert loaded["points"] == [201 if part == "train" else 11, 3] and loaded["dtype"] == "float32"
+        assert loaded["topology"] == "int8"
+        pred_path = write_submission(tmp_path / f"pred_{part}.pkl", gt_as_submission(gt), gt_keys=gt)
+        devkit_check(pred_path)
+        scores = devkit_score(path, pred_path, frames=SCORED_FRAMES)
+        assert scores["DET_l"] == pytest.approx(1.0) and scores["TOP_ll"] == pytest.approx(1.0), scores

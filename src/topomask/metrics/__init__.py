@@ -20,6 +20,12 @@ from topomask.metrics.evaluator import (
     evaluate_modes,
 )
 from topomask.metrics.schema import EvaluationInputError
+from topomask.metrics.submission_check import (
+    SubmissionFormatError,
+    check_submission,
+    load_submission,
+    write_submission,
+)
 from topomask.metrics.topology import TOPOLOGY_MODES
 
 __all__ = [
@@ -27,7 +33,11 @@ __all__ = [
     "FRECHET_THRESHOLDS",
     "TOPOLOGY_MODES",
     "EvaluationInputError",
+    "SubmissionFormatError",
+    "check_submission",
     "evaluate",
     "evaluate_frame",
     "evaluate_modes",
+    "load_submission",
+    "write_submission",
 ]
