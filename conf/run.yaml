@@ -36,6 +36,9 @@ defaults:
 # train: fit, then evaluate every output type in every topology mode (writes final_metrics.json).
 # eval: re-decode / re-score a trained run from its cached raw network outputs, never retraining.
 # prepare: build (or reuse) the dataset and its ground truth, record the split statistics.
+# predict: write OpenLane-V2 submissions of a trained run (the one the training keys hash to, or eval_run) for
+#   one part of the data, `predict.split` (test: frames without annotation), one file per output type, at
+#   <train run>/submissions/<split>-<output>.pkl; never a record, never retraining.
 task: train
 
 # Name of the sweep (paper table) a job belongs to; sweep files set it. Only used for the Hydra
@@ -78,6 +81,8 @@ pipeline:
   evaluator: {_target_: topomask.harness.stack.evaluate, _partial_: true, range_name: '${range.name}'}
   # optional: reference predictions on the same val frames (remove it to score no baselines)
   baselines: {_target_: topomask.harness.stack.baselines, _partial_: true}
+  # task=predict: the DataModule and frame keys of one part of the data (predict.split)
+  predict_data: {_target_: topomask.harness.stack.predict_datamodule, _partial_: true}
 
 # Baselines scored beside every learned output type in every eval record (topomask.baselines):
 # metrics["empty" | "constant" | "retrieval"][mode][metric]. Not part of the eval hash: they depend on
@@ -90,6 +95,23 @@ baselines:
   constant: {candidates: 64, scored_frames: 128, topology: v1.1}
   # retrieval: nearest same-city training keyframe by ego position (+ heading_weight_m metres per radian)
   retrieval: {heading_weight_m: 0.0}
+
+# task=predict: the part of the data to predict (train | val | test); on data=openlane_v2 the release's own part
+# (test: the public test split, no annotation), on built data (synthetic, av2_logs) the part of `split`
+predict:
+  split: test
+
+# Meta fields of every submission file (task=predict), written under the devkit's check_results key names
+# (method, e2e, team, authors, e-mail, institution / company, country / region); `method` gets the output type
+# appended, e.g. "TopoMaskV3 (mask)". Not part of any hash.
+submission:
+  method: TopoMaskV3
+  team: ""
+  authors: []
+  e_mail: ""
+  institution: ""
+  country: ""   # ISO 3166 name or code, as the devkit's check_results expects
+  e2e: true
 
 # eval task: which trained run to re-evaluate. null = the run that this config's training keys
 # hash to (so `task=eval decode.tau=0.5` re-scores the default training); or a run directory.

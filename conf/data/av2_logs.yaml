@@ -5,7 +5,8 @@ source: av2
 root: ???              # folder of AV2 log folders (each with map/, city_SE3_egovehicle.feather, ...)
 cache_dir: ${paths.cache_dir}
 representation: centerline
-image_preprocess: paper         # topomask.model.bev.IMAGE_PREPROCESS key: tiny (synthetic 1/16-AV2 images) | paper
+image_preprocess: paper         # topomask.model.bev.IMAGE_PREPROCESS key: tiny (synthetic 1/16-AV2 images) | paper | av2_tiny
+#                                 (real AV2 images to the tiny model's 128 x 96 inputs)
 zones: null            # Near-split zone file (Lilja et al. style), required for split=near on real logs
 # training batch of one optimisation step over all processes (the paper's 8); each of the trainer.devices x
 # trainer.num_nodes DDP processes loads global_batch_size / processes (it must divide)

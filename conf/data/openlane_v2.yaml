@@ -5,7 +5,8 @@ source: openlane_v2
 root: ???              # folder holding data_dict_subset_A_*.pkl or the info JSON tree
 cache_dir: ${paths.cache_dir}
 representation: centerline
-image_preprocess: paper         # topomask.model.bev.IMAGE_PREPROCESS key: tiny (synthetic 1/16-AV2 images) | paper
+image_preprocess: paper         # topomask.model.bev.IMAGE_PREPROCESS key: tiny (synthetic 1/16-AV2 images) | paper | av2_tiny
+#                                 (real AV2 images to the tiny model's 128 x 96 inputs)
 # training batch of one optimisation step over all processes (the paper's 8); each of the trainer.devices x
 # trainer.num_nodes DDP processes loads global_batch_size / processes (it must divide)
 global_batch_size: 8

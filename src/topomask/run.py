@@ -1,10 +1,11 @@
-"""``python -m topomask.run``: the train / eval / prepare tasks under Hydra.
+"""``python -m topomask.run``: the train / eval / prepare / predict tasks under Hydra.
 
     python -m topomask.run                              # train the tiny preset on split=original, evaluate
     python -m topomask.run -m split=near,farA,farB,farC # one training run per split
     python -m topomask.run sweeps=split_wise            # a whole paper table (sweeps/split_wise.yaml)
     python -m topomask.run task=eval decode.tau=0.5     # re-score the trained run, no retraining
     python -m topomask.run task=prepare                 # build / reuse the data and its GT
+    python -m topomask.run task=predict predict.split=test  # submissions of the trained run, one per output
 
 Rerunning a command skips finished jobs, resumes interrupted ones from their last checkpoint and
 reruns failed ones; a failed job is reported and the sweep goes on (docs/harness.md).
@@ -65,7 +66,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         write_json_atomic(Path(hydra_cfg.runtime.output_dir) / "job.json", summary)
     if cfg.task != "prepare" and result.record is not None:
         print(results_table(result.record.metrics))
-    print(f"[topomask] {result.action}: record {result.record_path}")
+    what = "submissions in" if cfg.task == "predict" else "record"
+    print(f"[topomask] {result.action}: {what} {result.record_path}")
     return summary
 
 

@@ -137,4 +137,4 @@ def test_command_runs_in_parallel_processes_like_in_process(two_logs: Path, tmp_
         for key in ser:
             for x, y in zip(par[key]["annotation"]["lane_centerline"], ser[key]["annotation"]["lane_centerline"]):
                 assert (x["points"] == y["points"]).all()
-    assert len(list((tmp_path / "par" / "info").rglob("*.json"))) == 64
+    assert len(list((tmp_path / "par" / "release" / "original").glob("*/*/info/*.json"))) == 64

@@ -81,8 +81,10 @@ def test_missing_optional_group_option_is_caught() -> None:
         ("data=openlane_v2 data.root=/olv2 sensor=camera split=farA",
          r"split=farA on data=openlane_v2 needs the TopoMaskV3 authors' split JSON.*split.release_file=/path"),
         ("data=openlane_v2 data.root=/olv2 sensor=camera split=farA split.release_file=/splits/farA.json",
-         r"split=farA on data=openlane_v2: re-assigning .* not implemented yet .*data=av2_logs"),
-        ("data=openlane_v2 data.root=/olv2 sensor=camera", None),
+         r"split.release_file: /splits/farA.json: cannot read data_dict JSON"),
+        ("data=openlane_v2 data.root=/olv2 sensor=camera",
+         r"data.root=/olv2: no such folder; expected an OpenLane-V2 release: the devkit's collected pickles "
+         r".*data_dict_subset_A_\{train,val\}.pkl .*<root>/\{train,val\}/<segment>/info/<timestamp>.json"),
     ],
 )
 def test_field_rules(override: str, message: str | None) -> None:

@@ -6,8 +6,10 @@ Output layout under ``out``::
     logs/<log_id>/frames.pkl               the log's frames, 201 points per line (pickle conventions)
     logs/<log_id>/log.json                 city, segments, keyframe and trajectory positions (for splits)
     logs/<log_id>/DONE.json                written last: the log is complete for these options
-    info/<segment_id>/info/<timestamp>.json   per-frame info JSON (the fork's ``merged/`` layout; only with
-                                           ``info_json=True``: ~0.3 MB a frame at 201 points per line)
+    release/<split>/                       only with ``info_json=True``: the split as an OpenLane-V2 release in
+                                           the official layout (``topomask.gt.release.write_release_tree``:
+                                           <part>/<segment>/info/<timestamp>.json, ~0.3 MB a frame at 201 points
+                                           per line, images and LiDAR linked), readable by data=openlane_v2
     splits/<split>.json                    assignment, log counts, overlap statistic, rule
     data_dict_<split>.json                 the split in OpenLane-V2 data_dict format
     data_dict_<split>_<part>.pkl           collected pickles: train 201 points, val/test 11
@@ -37,10 +39,11 @@ from tqdm import tqdm
 
 from topomask.av2 import Av2FormatError, SensorLog, find_logs, read_calibration
 from topomask.gt.annotate import EVAL_POINT_INTERVAL, LogAnnotator
-from topomask.gt.formats import collect, read_data_dict, write_collection, write_data_dict, write_info_json
+from topomask.gt.formats import collect, read_data_dict, write_collection, write_data_dict
 from topomask.gt.frames import FrameFactory
 from topomask.gt.keyframes import DataDict, Segment, every_period, log_segments
 from topomask.gt.ranges import get_range
+from topomask.gt.release import write_release_tree
 from topomask.gt.splits import (
     SPLIT_NAMES,
     LogSummary,
@@ -80,7 +83,6 @@ class LogJob:
     source: str
     lane_types: tuple[str, ...] | None
     record_parts: bool
-    info_json: bool
     fingerprint: dict[str, Any]
 
 
@@ -119,9 +121,6 @@ def process_log(job: LogJob, keyframe_dict: DataDict | None) -> LogSummary:
     summary = LogSummary(log.log_id, log.city_name, segments, np.array(keyframe_xy).reshape(-1, 2),
                          poses.translation[traj_idx, :2])
     log_out = job.out_dir / "logs" / log.log_id
-    if job.info_json:
-        for frame in frames:
-            write_info_json(job.out_dir / "info", frame)
     write_pickle_atomic(log_out / "frames.pkl", frames)
     write_json_atomic(log_out / "log.json", summary.to_json())
     write_json_atomic(log_out / "DONE.json", job.fingerprint)
@@ -259,7 +258,8 @@ def build_dataset(
         zones: a zone file (overrides a world's zones).
         lilja: a checkout of LiljaAdam/geographical-splits: Near/Far use its log lists.
         lane_types: AV2 lane types kept as centerlines (default all).
-        info_json: also write the per-frame info JSONs (the collections are built from ``frames.pkl``).
+        info_json: also write the split as an OpenLane-V2 release in the official layout under
+            ``<out>/release/<split>/`` (see the module docstring; the collections are built from ``frames.pkl``).
         workers: processes (default: CPU count); 1 runs in this process.
         progress: show a progress bar.
         skip_bad_logs: write the split from the logs that completed even if some failed.
@@ -291,11 +291,10 @@ def build_dataset(
     data_root = (logs_dir.parent if source == "topomask-synth" else Path(logs)).resolve()
     fingerprint = {"gt_version": GT_VERSION, "range": range_name, "source": source,
                    "lane_types": list(lane_types) if lane_types else None, "record_parts": openlane_dict is not None,
-                   "keyframes": _digest(keyframe_dict) if keyframe_dict else None, "data_root": str(data_root),
-                   "info_json": info_json}
+                   "keyframes": _digest(keyframe_dict) if keyframe_dict else None, "data_root": str(data_root)}
     done = {d.name for d in log_dirs if _is_done(out_dir, d.name, fingerprint)}
-    jobs = [LogJob(d, out_dir, data_root, range_name, source, lane_types, openlane_dict is not None, info_json,
-                   fingerprint) for d in log_dirs if d.name not in done]
+    jobs = [LogJob(d, out_dir, data_root, range_name, source, lane_types, openlane_dict is not None, fingerprint)
+            for d in log_dirs if d.name not in done]
     summaries = {name: LogSummary.from_json(json.loads((out_dir / "logs" / name / "log.json").read_text()))
                  for name in sorted(done)}
     failures: dict[str, str] = {}
@@ -323,7 +322,7 @@ def build_dataset(
 
     ordered = [summaries[k] for k in sorted(summaries)]
     chosen = make_split(split, ordered, zones=zone_set, lilja=lilja, split_json=released, seed=seed)
-    result = _write_split(out_dir, chosen, ordered)
+    result = _write_split(out_dir, chosen, ordered, data_root if info_json else None)
     result.failures = failures
     result.redone = sorted(j.log_dir.name for j in jobs if j.log_dir.name in summaries)
     result.data_root = data_root
@@ -340,7 +339,10 @@ def _record(log_id: str, summary: LogSummary | None, error: str | None, summarie
     bar.update(1)
 
 
-def _write_split(out_dir: Path, split: Split, logs: list[LogSummary]) -> DatasetResult:
+def _write_split(out_dir: Path, split: Split, logs: list[LogSummary], release_from: Path | None = None
+                 ) -> DatasetResult:
+    """Write ``split``'s data_dict, statistics and collections; with ``release_from`` (the data root) also
+    the split as an official-layout release under ``<out_dir>/release/<split>/``."""
     data_dict = split.data_dict(logs)
     dd_path = write_data_dict(out_dir / f"data_dict_{split.name}.json", data_dict)
     write_json_atomic(out_dir / "splits" / f"{split.name}.json", split.to_json())
@@ -355,4 +357,6 @@ def _write_split(out_dir: Path, split: Split, logs: list[LogSummary]) -> Dataset
                 frames.extend((part, f) for f in pickle.load(fh))
         collection = collect(frames, eval_interval=EVAL_POINT_INTERVAL)
         collections[part] = write_collection(out_dir / f"data_dict_{split.name}_{part}.pkl", collection)
+        if release_from is not None:
+            write_release_tree(out_dir / "release" / split.name, frames, release_from)
     return DatasetResult(out_dir, split, dd_path, collections, {log.log_id: log for log in logs})

@@ -20,6 +20,9 @@ Interface (what each target must accept and return):
   exactly the frames of ``gt`` (what ``ground_truth`` returned), in the form ``decoder`` returns, for
   each name in ``cfg.baselines.types`` (topomask: ``empty`` | ``constant`` | ``retrieval``,
   :mod:`topomask.baselines`). A pipeline without it scores no baselines.
+* ``predict_data(cfg, part) -> (LightningDataModule, frame keys)`` (optional, ``task=predict``): a
+  DataModule whose ``predict_dataloader`` yields the frames of ``part`` (train | val | test; test frames may
+  carry no annotation), and the keys of those frames (the frames a submission must cover).
 
 The defaults in ``conf/run.yaml`` point at ``topomask.harness.stack`` (topomask's own stack);
 tests point them at small real Lightning models.
@@ -36,6 +39,7 @@ from omegaconf import DictConfig
 
 BUILDERS: Final[tuple[str, ...]] = (
     "fingerprint", "prepare", "datamodule", "module", "decoder", "ground_truth", "evaluator", "baselines",
+    "predict_data",
 )
 
 

@@ -16,6 +16,7 @@
 
 from __future__ import annotations
 
+import json
 from collections.abc import Mapping
 from functools import cache, lru_cache
 from pathlib import Path
@@ -33,8 +34,6 @@ from topomask.harness.tasks import global_rank
 
 @cache
 def _dataset_cached(key: str, spec_json: str) -> dict[str, Any]:
-    import json
-
     from topomask.gt import build_dataset
 
     spec = json.loads(spec_json)
@@ -55,8 +54,7 @@ def _dataset_cached(key: str, spec_json: str) -> dict[str, Any]:
                          f"frames (log counts {result.split.counts()})")
     overlap = result.split.overlap
     return {
-        "train": str(result.collections["train"]),
-        "val": str(result.collections["val"]),
+        **{part: str(path) for part, path in result.collections.items()},
         "data_root": str(Path(logs).resolve()),
         "stats": {
             "overlap_5m": overlap.get("val"),
@@ -81,18 +79,58 @@ def _prepared_by_rank_zero(out: Path, split: str, logs: str) -> dict[str, Any]:
             "stats": {}}
 
 
+def file_identity(path: str | Path) -> dict[str, Any]:
+    """``{"path", "bytes", "mtime_ns"}`` of a file a job reads beside its data (a split file), from its metadata."""
+    resolved = Path(path).expanduser().resolve()
+    stat = resolved.stat() if resolved.is_file() else None
+    return {"path": str(resolved), "bytes": stat.st_size if stat else None,
+            "mtime_ns": stat.st_mtime_ns if stat else None}
+
+
+@lru_cache(maxsize=8)
+def _openlane_v2_dataset(root: str, cache_dir: str, split: str, release_file: str | None) -> dict[str, Any]:
+    """The train / val collections of an OpenLane-V2 release (:mod:`topomask.gt.release`): the official split
+    (the release's own pickles, or its info tree collected into ``<cache>/openlane_v2/<identity>/``), or the
+    geographic re-split of ``release_file``, written once under ``<cache>/openlane_v2/<identity>/splits/<key>/``
+    (its split statistics in ``split_stats.json``, written last)."""
+    from topomask.gt import write_collection
+    from topomask.gt.release import PARTS, detect_layout, release_collections, resplit
+    from topomask.harness.data_identity import release_identity
+    from topomask.io import write_json_atomic
+
+    layout = detect_layout(root)
+    identity = digest(release_identity("openlane_v2", layout.root))
+    cache = Path(cache_dir) / "openlane_v2" / identity
+    if release_file is None:
+        paths = release_collections(layout, ("train", "val"), cache, identity)
+        return {"train": str(paths["train"]), "val": str(paths["val"]), "data_root": str(layout.root),
+                "stats": {"release_layout": layout.kind, "split_source": "official"}}
+    out = cache / "splits" / digest({"split": split, "file": file_identity(release_file)})
+    stats_path = out / "split_stats.json"
+    if not stats_path.is_file():
+        present = tuple(part for part in PARTS if part in layout.pickles or part in layout.info_parts)
+        collections, split_stats = resplit(release_collections(layout, present, cache, identity), release_file, split)
+        for part in ("train", "val"):
+            if not collections.get(part):
+                raise ValueError(f"split.release_file={release_file}: split {split} has no {part} frames")
+        for part, frames in collections.items():
+            write_collection(out / f"data_dict_{split}_{part}.pkl", frames)
+        write_json_atomic(stats_path, split_stats)
+    split_stats = json.loads(stats_path.read_text())
+    stats = {"release_layout": layout.kind, "split_source": str(release_file),
+             "n_train_segments": split_stats["parts"]["train"]["segments"],
+             "n_val_segments": split_stats["parts"]["val"]["segments"], "from_release": split_stats["from_release"]}
+    built = {part: str(out / f"data_dict_{split}_{part}.pkl") for part in split_stats["parts"]}
+    return {**built, "data_root": str(layout.root), "stats": stats}
+
+
 def dataset(cfg: DictConfig) -> dict[str, Any]:
     """Build or reuse the OpenLane-V2 collections of ``cfg``: train / val pickle paths, data root, stats."""
-    import json
-
     data = cfg.data
     if data.source == "openlane_v2":
-        root = Path(data.root)
-        paths = {part: root / f"data_dict_subset_A_{part}.pkl" for part in ("train", "val")}
-        for part, path in paths.items():
-            if not path.is_file():
-                raise FileNotFoundError(f"data.root={root}: missing the {part} collection {path.name}")
-        return {"train": str(paths["train"]), "val": str(paths["val"]), "data_root": str(root), "stats": {}}
+        release_file = cfg.split.get("release_file")
+        return _openlane_v2_dataset(str(data.root), str(data.cache_dir), str(cfg.split.name),
+                                    None if release_file is None else str(release_file))
     spec = {
         "source": data.source, "logs": data.get("root") if data.source == "av2" else None,
         "preset": data.get("preset"), "world_seed": data.get("world_seed"), "root": data.get("root"),
@@ -106,7 +144,8 @@ def dataset(cfg: DictConfig) -> dict[str, Any]:
 def fingerprint(cfg: DictConfig) -> str:
     """Identity of the data beyond its config: GT generator version; for the synthetic world its config hash
     (which carries the world generator's version); for real data the release on disk
-    (:func:`topomask.harness.data_identity.release_identity`: root and file metadata). Part of the training and
+    (:func:`topomask.harness.data_identity.release_identity`: root and file metadata); and a split file's
+    path and metadata (``split.release_file``, :func:`file_identity`) where one is set. Part of the training and
     data hashes, so a new world, GT version or release never reuses runs made on another."""
     from topomask.gt.build import GT_VERSION
 
@@ -120,6 +159,8 @@ def fingerprint(cfg: DictConfig) -> str:
 
         unset = OmegaConf.is_missing(cfg.data, "root")  # data.root=??? fails where the data is read
         view["release"] = None if unset else release_identity(cfg.data.source, cfg.data.root)
+    if cfg.split.get("release_file") is not None:
+        view["split_file"] = file_identity(cfg.split.release_file)
     return digest(view)
 
 
@@ -148,18 +189,24 @@ def _with_lane_key(collection: dict[Any, Any], representation: str) -> dict[Any,
     return collection
 
 
+def _cities(cfg: DictConfig) -> dict[str, str] | None:
+    """``read_collection``'s ``cities`` for ``cfg``'s data: an OpenLane-V2 release's frames carry no city (the
+    retrieval baseline then searches all training frames as one city, ``UNKNOWN``); ours carry theirs."""
+    return {} if cfg.data.source == "openlane_v2" else None
+
+
 def ground_truth(cfg: DictConfig) -> dict[Any, Any]:
     """The val collection (OpenLane-V2 GT dict) of ``cfg``, with lane dividers as the lane key if asked."""
     from topomask.gt import read_collection
 
-    return _with_lane_key(read_collection(dataset(cfg)["val"]), cfg.data.representation)
+    return _with_lane_key(read_collection(dataset(cfg)["val"], _cities(cfg)), cfg.data.representation)
 
 
 @lru_cache(maxsize=1)
-def _train_collection(path: str, representation: str) -> dict[Any, Any]:
+def _train_collection(path: str, representation: str, fill_city: bool = False) -> dict[Any, Any]:
     from topomask.gt import read_collection
 
-    return _with_lane_key(read_collection(path), representation)
+    return _with_lane_key(read_collection(path, {} if fill_city else None), representation)
 
 
 def _baseline_settings(cfg: DictConfig, name: str) -> dict[str, Any]:
@@ -181,10 +228,8 @@ def constant_choice(cfg: DictConfig) -> Any:
     key = digest({"data": data_key(cfg), "settings": settings, "version": BASELINE_VERSION})
     path = Path(built["train"]).parent / "baselines" / f"constant-{key}.json"
     if path.is_file():
-        import json
-
         return ConstantChoice.from_json(json.loads(path.read_text()))
-    train = _train_collection(built["train"], cfg.data.representation)
+    train = _train_collection(built["train"], cfg.data.representation, _cities(cfg) is not None)
     choice = search_constant(train, candidates=int(settings["candidates"]),
                              scored_frames=int(settings["scored_frames"]), topology=str(settings["topology"]))
     write_json_atomic(path, choice.to_json(), indent=None)
@@ -210,7 +255,7 @@ def baselines(gt: Mapping[Any, Any], baseline_type: str, cfg: DictConfig) -> dic
         return constant_submission(gt, constant_choice(cfg))
     if baseline_type == "retrieval":
         settings = _baseline_settings(cfg, "retrieval")
-        train = _train_collection(dataset(cfg)["train"], cfg.data.representation)
+        train = _train_collection(dataset(cfg)["train"], cfg.data.representation, _cities(cfg) is not None)
         try:
             return retrieval_submission(gt, train, get_range(cfg.range.name),
                                         heading_weight_m=float(settings.get("heading_weight_m", 0.0)))
@@ -228,10 +273,12 @@ def bev_grid(cfg: DictConfig) -> Any:
     return instantiate(cfg.bev.grid)
 
 
-def datamodule(cfg: DictConfig) -> Any:
+def datamodule(cfg: DictConfig, predict: tuple[Mapping[Any, Any], str] | None = None) -> Any:
     """The training / evaluation DataModule of ``cfg``: batch ``data.global_batch_size`` over all
     ``trainer.devices x trainer.num_nodes`` processes (checked here, before any data is built, to divide
-    evenly), ``data.augment`` on the training images, shuffle and augmentation seeded by ``seed``."""
+    evenly), ``data.augment`` on the training images, shuffle and augmentation seeded by ``seed``. With
+    ``predict=(frames, data root)`` its validation / predict loaders read those frames instead (``task=predict``;
+    the training part is never loaded)."""
     from topomask.harness.batch import training_processes
     from topomask.lit.datamodule import OpenLaneV2DataModule, augment_from_name, per_process_batch
     from topomask.model.bev import IMAGE_PREPROCESS
@@ -240,15 +287,58 @@ def datamodule(cfg: DictConfig) -> Any:
     global_batch = int(cfg.data.global_batch_size)
     per_process_batch(global_batch, training_processes(cfg.trainer))
     augment = augment_from_name(str(cfg.data.augment))
-    built = dataset(cfg)
+    if predict is None:
+        built = dataset(cfg)
+        train_frames, val_frames, data_root = built["train"], built["val"], built["data_root"]
+    else:
+        train_frames, (val_frames, data_root) = {}, predict
     targets = cfg.model.get("targets") or {}
     return OpenLaneV2DataModule(
-        built["train"], built["val"], built["data_root"], bev_grid(cfg), IMAGE_PREPROCESS[cfg.data.image_preprocess],
+        train_frames, val_frames, data_root, bev_grid(cfg), IMAGE_PREPROCESS[cfg.data.image_preprocess],
         cameras=list(cfg.sensor.cameras), use_lidar=bool(cfg.sensor.use_lidar),
         representation=cfg.data.representation, batch_size=global_batch, augment=augment,
         num_workers=int(cfg.data.num_workers), pin_memory=bool(cfg.data.pin_memory), seed=int(cfg.seed),
         mask_px=int(targets.get("mask_px", MASK_THICKNESS_PX)), band_px=float(targets.get("band_px", FG_BAND_PX)),
     )
+
+
+def predict_frames(cfg: DictConfig, part: str) -> tuple[dict[Any, Any], str]:
+    """``(collection, data root)`` of ``part`` (train | val | test) for ``task=predict``: on ``data=openlane_v2``
+    with the official split the release's own part (its pickle, else its info tree collected; test frames carry
+    no annotation), otherwise the part of ``cfg``'s split (a re-split's or a built dataset's).
+
+    Raises:
+        ValueError: the data has no such part (the message lists the parts it has).
+    """
+    from topomask.gt import read_collection
+
+    data = cfg.data
+    if data.source == "openlane_v2" and cfg.split.get("release_file") is None:
+        from topomask.gt.release import detect_layout, release_collections
+        from topomask.harness.data_identity import release_identity
+
+        layout = detect_layout(data.root)
+        present = sorted(set(layout.pickles) | set(layout.info_parts))
+        if part not in present:
+            raise ValueError(f"predict.split={part}: the release at data.root={layout.root} has no {part} part "
+                             f"(it has {present})")
+        identity = digest(release_identity("openlane_v2", layout.root))
+        path = release_collections(layout, (part,), Path(data.cache_dir) / "openlane_v2" / identity, identity)[part]
+        return read_collection(path, {}), str(layout.root)
+    built = dataset(cfg)
+    if part not in built:
+        parts = [p for p in ("train", "val", "test") if p in built]
+        raise ValueError(f"predict.split={part}: split {cfg.split.name} of data={data.name} has no {part} part "
+                         f"(it has {parts})")
+    return read_collection(built[part], _cities(cfg)), built["data_root"]
+
+
+def predict_datamodule(cfg: DictConfig, part: str) -> tuple[Any, list[Any]]:
+    """The DataModule whose predict loader yields ``part``'s frames (:func:`predict_frames`), and their keys."""
+    frames, data_root = predict_frames(cfg, part)
+    if not frames:
+        raise ValueError(f"predict.split={part}: the {part} part of data={cfg.data.name} holds no frames")
+    return datamodule(cfg, predict=(frames, data_root)), list(frames)
 
 
 def module(cfg: DictConfig) -> Any:

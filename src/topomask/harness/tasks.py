@@ -1,4 +1,4 @@
-"""The train / eval / prepare tasks behind ``python -m topomask.run``.
+"""The train / eval / prepare / predict tasks behind ``python -m topomask.run``.
 
 Contract (``../shared/notes/harness-and-style.md`` §2.3, DomainBed's done-file pattern):
 
@@ -11,6 +11,9 @@ Contract (``../shared/notes/harness-and-style.md`` §2.3, DomainBed's done-file 
   absent), decode every output type, score every topology mode, score the baselines
   (``baselines.types``: empty / constant / retrieval) on the same GT frames, write the eval record.
   An existing eval record that lacks a configured baseline gets it added (no decoding, no network).
+
+* predict: write a trained run's OpenLane-V2 submissions for one part of the data (``predict.split``, the
+  test split included) under ``<train run>/submissions/``; no record.
 
 Every record is written atomically and last. Errors write ``failed.json`` and propagate; the
 Hydra entry point (``topomask.run``) reports them and lets the sweep go on.
@@ -429,4 +432,57 @@ def evaluate(cfg: DictConfig, overrides: list[str] | None = None, trained_dir: P
     return _guarded(job, f"eval {key}", work)
 
 
-TASKS = {"train": train, "eval": evaluate, "prepare": prepare}
+# ------------------------------------------------------------------ predict
+
+SUBMISSIONS_DIR = "submissions"
+
+
+def submission_meta_from(cfg: DictConfig, output_type: str) -> dict[str, Any]:
+    """The devkit's meta fields of ``output_type``'s submission from ``cfg.submission`` (``method`` gets the
+    output type appended)."""
+    from topomask.lit.predictions import submission_meta
+
+    node = cfg.get("submission") or {}
+    return submission_meta(f"{node.get('method', 'TopoMaskV3')} ({output_type})", team=str(node.get("team", "")),
+                           authors=[str(a) for a in node.get("authors", [])], e_mail=str(node.get("e_mail", "")),
+                           institution=str(node.get("institution", "")), country=str(node.get("country", "")),
+                           e2e=bool(node.get("e2e", True)))
+
+
+def predict(cfg: DictConfig, overrides: list[str] | None = None) -> TaskResult:
+    """Write the submissions of a trained run for ``predict.split``: one file per output type
+    (``output.types``) at ``<train run>/submissions/<split>-<output>.pkl``, each checked by our mirror of the
+    devkit's ``check_results`` against the frames of that part and pickled so that NumPy 1.x and 2.x load it
+    (:func:`topomask.metrics.submission_check.write_submission`). The network runs once per part; its raw
+    outputs are cached in the run (``raw_outputs/predict-<split>-<data key>.pkl``), so another decode setting or
+    meta field costs no network pass. Writes no record."""
+    from topomask.harness.hashing import digest
+    from topomask.metrics.submission_check import write_submission
+
+    trained_dir = Path(cfg.eval_run) if cfg.get("eval_run") else train_dir(cfg)
+    trained = read_record(trained_dir)
+    if trained is None:
+        raise FileNotFoundError(
+            f"{trained_dir}: no finished training run to predict with (hash {train_hash(cfg)}); "
+            f"train it first with the same overrides and task=train")
+    part = str(cfg.predict.split)
+    datamodule, keys = builder(cfg, "predict_data")(cfg, part)
+
+    def compute() -> tuple[raw_cache.RawOutputs, int]:
+        return predict_raw(cfg, _load_trained(OmegaConf.create(trained.config), trained_dir), datamodule)
+
+    raw_key = digest({"predict": part, "data": data_key(cfg)})
+    raw, _ = raw_cache.load_or_compute(raw_cache.cache_path(trained_dir, f"predict-{part}-{raw_key}"), compute)
+    decode = builder(cfg, "decoder")
+    decode_cfg = OmegaConf.to_container(cfg.decode, resolve=True)
+    out = trained_dir / SUBMISSIONS_DIR
+    for output_type in tqdm(list(cfg.output.types), desc="submissions", unit="file", leave=False):
+        path = out / f"{part}-{output_type}.pkl"
+        submission = {**decode(raw, output_type=output_type, decode=decode_cfg, cfg=cfg)}
+        submission.update(submission_meta_from(cfg, output_type))
+        write_submission(path, submission, gt_keys=keys)
+        print(f"[topomask] submission {output_type} ({len(submission['results'])} frames of {part}): {path}")
+    return TaskResult("predicted", out, None, trained_dir)
+
+
+TASKS = {"train": train, "eval": evaluate, "prepare": prepare, "predict": predict}

@@ -15,7 +15,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from topomask.harness.resolvers import CONF_DIR, SWEEPS_DIR
 
-TASKS: Final[tuple[str, ...]] = ("train", "eval", "prepare")
+TASKS: Final[tuple[str, ...]] = ("train", "eval", "prepare", "predict")
 SPLITS: Final[tuple[str, ...]] = ("original", "near", "farA", "farB", "farC")
 RANGES: Final[tuple[str, ...]] = ("r50", "r100")
 OUTPUT_TYPES: Final[tuple[str, ...]] = ("bezier", "mask", "fusion")
@@ -31,7 +31,9 @@ TASK_GROUPS: Final[dict[str, tuple[str, ...]]] = {
     "prepare": ("data", "split", "range"),
     "eval": ("data", "split", "range", "output", "decode", "topology"),
     "train": ("data", "split", "range", "output", "decode", "topology", "trainer"),
+    "predict": ("data", "split", "range", "output", "decode"),
 }
+PREDICT_PARTS: Final[tuple[str, ...]] = ("train", "val", "test")
 NEEDS_BEZIER_HEAD: Final[dict[str, str]] = {
     "attention": "bda",  # BDA samples around the previous layer's Bezier control points
     "matcher": "ml1m",  # ML1M adds a Bezier L1 matching cost
@@ -110,6 +112,8 @@ def validate(cfg: DictConfig, choices: Mapping[str, str | None]) -> None:
     _check_in("decode.postprocess", cfg.decode.postprocess, POSTPROCESS)
     _check_arch(choices)
     _check_in("decode.fit_axis", cfg.decode.get("fit_axis", "label"), FIT_AXES)
+    if task == "predict":
+        _check_in("predict.split", (cfg.get("predict") or {}).get("split"), PREDICT_PARTS)
     if not 0.0 < float(cfg.decode.tau) < 1.0:
         raise ConfigError(f"decode.tau={cfg.decode.tau!r} must lie in (0, 1)")
     if task == "train":
@@ -117,10 +121,14 @@ def validate(cfg: DictConfig, choices: Mapping[str, str | None]) -> None:
 
 
 def _check_openlane_v2_release(cfg: DictConfig) -> None:
-    """What the released OpenLane-V2 data cannot give: another range, LiDAR, or (for now) a re-split.
+    """What the released OpenLane-V2 data cannot give (another range, LiDAR, a geographic split without the authors'
+    split file), and a root that is no release, each refused in one line before any work.
 
     Its GT is released at +-50 m x +-25 m with no LiDAR; ``data=av2_logs`` builds the GT at any range and split
-    from the AV2 sensor logs (LiDAR included), so every message points there."""
+    from the AV2 sensor logs (LiDAR included), so those messages point there."""
+    from topomask.gt.formats import OpenLaneFormatError, read_data_dict
+    from topomask.gt.release import ReleaseLayoutError, detect_layout
+
     if cfg.range.get("name") != "r50":
         raise ConfigError(
             f"range={cfg.range.get('name')} on data=openlane_v2: the released OpenLane-V2 GT covers +-50 m x +-25 m "
@@ -131,16 +139,26 @@ def _check_openlane_v2_release(cfg: DictConfig) -> None:
             f"sensor={sensor.get('name')} on data=openlane_v2: OpenLane-V2 ships no LiDAR; use sensor=camera, or "
             "data=av2_logs data.root=<AV2 sensor logs> (the AV2 logs carry the LiDAR sweeps)")
     split = cfg.split.get("name")
-    if split != "original":
-        where = ("the TopoMaskV3 authors' split JSON (OpenLane-V2 data_dict format, {split: {segment: [frames]}}, as "
-                 "the devkit's data/OpenLane-V2/data_dict_subset_A.json), passed as split.release_file=/path")
-        if cfg.split.get("release_file") is None:
-            raise ConfigError(f"split={split} on data=openlane_v2 needs {where}; or use data=av2_logs, whose GT "
-                              "topomask.gt builds for every split")
-        raise ConfigError(f"split={split} on data=openlane_v2: re-assigning the release's frames to the geographic "
-                          f"splits from split.release_file={cfg.split.release_file} is not implemented yet (the job "
-                          "would train on the official split); use data=av2_logs, whose GT topomask.gt builds for "
-                          "every split")
+    release_file = cfg.split.get("release_file")
+    if split != "original" and release_file is None:
+        raise ConfigError(
+            f"split={split} on data=openlane_v2 needs the TopoMaskV3 authors' split JSON (data_dict format, "
+            "{train|val|test: {segment: [frames]}}; data/Subset-A-<split>/data_dict_subset_A_<split>.json of "
+            "artest08/OpenLane-V2, branch different_splits), passed as split.release_file=/path; or use "
+            "data=av2_logs, whose GT topomask.gt builds for every split")
+    if release_file is not None:
+        try:
+            parts = read_data_dict(release_file)
+        except OpenLaneFormatError as err:
+            raise ConfigError(f"split.release_file: {err}") from None
+        empty = [part for part in ("train", "val") if not parts.get(part)]
+        if empty:
+            raise ConfigError(f"split.release_file={release_file}: no {' / '.join(empty)} segments (expected "
+                              "the data_dict format with train and val sections)")
+    try:
+        detect_layout(cfg.data.root)
+    except ReleaseLayoutError as err:
+        raise ConfigError(str(err)) from None
 
 
 def arch_pins(arch: str) -> dict[str, str]:

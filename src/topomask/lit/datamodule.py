@@ -353,7 +353,7 @@ class OpenLaneV2Dataset(Dataset):
             "images": stacked,
             "intrinsics": torch.as_tensor(np.stack(intrinsics), dtype=torch.float32),
             "cam_to_ego": torch.as_tensor(np.stack(extrinsics), dtype=torch.float32),
-            "targets": self.targets(key),
+            "targets": self.targets(key) if "annotation" in frame else None,
         }
         if lidar_path is not None:
             sample["lidar"] = torch.from_numpy(read_lidar_sweep(lidar_path))
@@ -362,7 +362,9 @@ class OpenLaneV2Dataset(Dataset):
 
 def collate(samples: list[dict[str, Any]]) -> dict[str, Any]:
     """Batch samples: ``keys`` (list), ``images (B, N, 3, H, W)``, ``intrinsics (B, N, 3, 3)``,
-    ``cam_to_ego (B, N, 4, 4)``, ``lidar`` (list of ``(P_b, 4)`` or ``None``), ``targets`` (list of LaneTargets)."""
+    ``cam_to_ego (B, N, 4, 4)``, ``lidar`` (list of ``(P_b, 4)`` or ``None``), ``targets`` (list of
+    LaneTargets; ``None`` for a frame without annotation, e.g. the public test split, which only the predict
+    loader reads)."""
     return {
         "keys": [s["key"] for s in samples],
         "images": torch.stack([s["images"] for s in samples]),

@@ -68,10 +68,12 @@ PRESETS: dict[str, dict[str, Any]] = {
 }
 
 #: image pre-processing per preset: the paper's on AV2 images; the synthetic world's 1/16-AV2 images kept
-#: at their resolution.
+#: at their resolution; real AV2 / OpenLane-V2 images resized to the tiny preset's 128 x 96 inputs (the tiny
+#: model on real data, on a CPU).
 IMAGE_PREPROCESS = {
     "paper": ImagePreprocess.paper(),
     "tiny": ImagePreprocess.paper_scaled(source_factor=1 / 16, input_factor=1 / 16),
+    "av2_tiny": ImagePreprocess.paper_scaled(source_factor=1.0, input_factor=1 / 16),
 }
 
 
