@@ -31,6 +31,8 @@ BUILD_BY_HAND = ".venv/bin/python benchmarks/evaluate_speed.py --setup-devkit [-
 SCORES = ("DET_l", "DET_t", "TOP_ll", "TOP_lt", "DET_l_ch")
 BUILD_TIMEOUT_S = 1800
 RUN_TIMEOUT_S = 900
+_BUILD_FAILURES: dict[Path, str] = {}
+"""venv -> why its build failed in this process (later tests fail at once instead of rebuilding)."""
 
 
 def devkit_venv() -> Path:
@@ -55,8 +57,12 @@ def _build(venv: Path) -> None:
     try:
         module.setup_devkit(venv)
     except (RuntimeError, OSError) as exc:
-        pytest.fail(f"could not build the devkit side venv at {venv}: {exc}\n"
-                    f"Build it by hand from the repository root: {BUILD_BY_HAND}", pytrace=False)
+        error = str(exc)
+    else:
+        return
+    _BUILD_FAILURES[venv] = (f"could not build the devkit side venv at {venv}: {error}\n"
+                             f"Build it by hand from the repository root: {BUILD_BY_HAND}")
+    pytest.fail(_BUILD_FAILURES[venv], pytrace=False)
 
 
 @functools.cache
@@ -67,17 +73,23 @@ def devkit_python() -> Path:
         pytest.fail.Exception: the build failed (with pip's error tail and how to build it by hand).
     """
     venv = devkit_venv()
+    if venv in _BUILD_FAILURES:
+        pytest.fail(_BUILD_FAILURES[venv], pytrace=False)
     python = venv / "bin" / "python"
     if _works(python):
         return python
     venv.parent.mkdir(parents=True, exist_ok=True)
+    lock = FileLock(f"{venv}.lock", timeout=BUILD_TIMEOUT_S)
     try:
-        with FileLock(f"{venv}.lock", timeout=BUILD_TIMEOUT_S):
-            if not _works(python):
-                _build(venv)
+        lock.acquire()
     except Timeout:
         pytest.fail(f"waited {BUILD_TIMEOUT_S} s for another process building {venv}; build it by hand: "
                     f"{BUILD_BY_HAND}", pytrace=False)
+    try:
+        if not _works(python):
+            _build(venv)
+    finally:
+        lock.release()
     if not _works(python):
         pytest.fail(f"the devkit side venv at {venv} was built but does not import openlanev2; rebuild it: "
                     f"rm -rf {venv} && {BUILD_BY_HAND}", pytrace=False)
