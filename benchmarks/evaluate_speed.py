@@ -88,12 +88,14 @@ def write_case(folder: Path, n_frames: int) -> None:
     (folder / "pred.pkl").write_bytes(pickle.dumps(pred, protocol=4))
 
 
-def run_checked(command: list[str], what: str) -> None:
-    """Run ``command``; on failure raise RuntimeError with ``what``, the command and the tail of its output."""
+def run_checked(command: list[str], what: str) -> str:
+    """Run ``command`` and return its stdout; on failure raise RuntimeError with ``what``, the command and the
+    tail of its output."""
     done = subprocess.run(command, capture_output=True, text=True)
     if done.returncode:
         tail = (done.stdout + done.stderr)[-3000:]
         raise RuntimeError(f"{what} failed (exit {done.returncode}): {' '.join(command)}\n{tail}")
+    return done.stdout
 
 
 def setup_devkit(venv: Path) -> float:
