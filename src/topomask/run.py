@@ -25,8 +25,6 @@ from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
 from topomask.harness.resolvers import CONF_DIR, PRIMARY_CONFIG, register_resolvers
-from topomask.harness.summary import results_table
-from topomask.harness.tasks import TASKS, global_rank
 from topomask.harness.validate import ConfigError, validate
 from topomask.io import write_json_atomic
 
@@ -49,6 +47,9 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     overrides = list(hydra_cfg.overrides.task)
     multirun = hydra_cfg.mode == RunMode.MULTIRUN
     validate(cfg, choices)
+    from topomask.harness.summary import results_table  # after validation: a refused config costs no torch import
+    from topomask.harness.tasks import TASKS, global_rank
+
     _apply_extras(cfg)
     try:
         result = TASKS[cfg.task](cfg, overrides)

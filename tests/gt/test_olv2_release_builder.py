@@ -1,14 +1,13 @@
 """The miniature OpenLane-V2 release of ``tests/olv2_release.py``: its layout, field names and types against the
 devkit's documented format, its calibration, its lanes, and the unmodified devkit reading it.
 
-The devkit checks need its side venv (``$TOPOMASK_DEVKIT_VENV``, default ``.cache/devkit-venv``, built by
-``benchmarks/evaluate_speed.py --setup-devkit``) and skip where it is absent.
+The devkit checks run in its side venv (``$TOPOMASK_DEVKIT_VENV``, default ``.cache/devkit-venv``), which
+``tests.devkit.devkit_python`` builds where it is absent; they fail, never skip, where it cannot be built.
 """
 
 from __future__ import annotations
 
 import json
-import os
 import re
 import subprocess
 from pathlib import Path
@@ -18,6 +17,7 @@ import numpy as np
 import pytest
 
 from tests import olv2_release
+from tests.devkit import devkit_python
 from tests.olv2_release import (
     CAMERAS,
     DEFAULT_SEGMENTS,
@@ -30,8 +30,6 @@ from tests.olv2_release import (
 )
 from topomask.gt import read_collection
 
-REPO = Path(__file__).resolve().parents[2]
-DEVKIT_VENV = Path(os.environ.get("TOPOMASK_DEVKIT_VENV", REPO / ".cache" / "devkit-venv"))
 REAL_SIZES = {cam: ((1550, 2048) if cam == "ring_front_center" else (2048, 1550)) for cam in CAMERAS}  # (W, H)
 UUID = re.compile(r"^[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}$")
 FRAME_KEYS = ["version", "segment_id", "meta_data", "timestamp", "sensor", "pose", "annotation"]
@@ -276,9 +274,7 @@ print(json.dumps(out))
 
 
 def test_devkit_collects_and_reads_the_release_and_we_read_its_pickles(release: ReleaseInfo) -> None:
-    python = DEVKIT_VENV / "bin" / "python"
-    if not python.is_file():
-        pytest.skip(f"no devkit side venv at {DEVKIT_VENV} (build it with benchmarks/evaluate_speed.py --setup-devkit)")
+    python = devkit_python()
     pickles = collect_pickles(release, python)
     assert sorted(pickles) == sorted(PARTS) and all(p.is_file() for p in pickles.values())
     run = subprocess.run([str(python), "-c", DEVKIT_READ, str(release.root)], capture_output=True, text=True,
