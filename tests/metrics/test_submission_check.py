@@ -163,6 +163,7 @@ RULES = {  # name: (break the valid submission, the expected message's start)
                           f"{LANE_1}: 'confidence' expected a finite real number, got nan"),
     "confidence-type": (_set(te, "confidence", "high"), f"{TE_0}: 'confidence' expected a finite real number, "
                                                         f"got 'high'"),
+    "id-type": (_set(lane, "id", [1]), f"{WHERE}, lane_centerline[1]: 'id' expected an int or a str, got [1]"),
     "id-duplicate": (_set(lane, "id", 0), f"{WHERE}, lane_centerline[1]: duplicate id 0"),
     "id-duplicate-across": (_set(te, "id", 0), f"{WHERE}, traffic_element[0]: duplicate id 0 (ids must be unique "
                                                f"across the lanes and traffic elements of a frame; first used by "

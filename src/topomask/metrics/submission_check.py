@@ -20,7 +20,8 @@ mis-score later, so that such a file is refused when written rather than on the 
 * frame keys are ``(split, segment_id, timestamp)`` tuples of str, and with ``gt_keys`` the frames are
   exactly the GT's;
 * points are finite floating-point arrays with at least one point; confidences are finite real numbers;
-  traffic-element attributes are integers in 0..12; topology matrices are numeric with entries in [0, 1];
+  ids are int or str; traffic-element attributes are integers in 0..12; topology matrices are numeric with
+  entries in [0, 1];
 * ``e2e`` (bool) and ``team`` (str), which the server's form asks for but ``check_results`` does not
   read, are checked and warned about like the other meta keys.
 
@@ -164,7 +165,10 @@ def check_instance(item: Any, kind: str, where: str, source: str) -> Any:
     missing = [k for k in required if k not in item]
     if missing:
         raise _fail(source, where, f"missing key {missing[0]!r}")
-    where = f"{where} (id {item['id']!r})"
+    instance_id = item["id"]
+    if isinstance(instance_id, bool) or not isinstance(instance_id, (Integral, str)):
+        raise _fail(source, where, f"'id' expected an int or a str, got {instance_id!r}")
+    where = f"{where} (id {instance_id!r})"
     points = item["points"]
     if kind == LANE:
         shape_ok = isinstance(points, np.ndarray) and points.ndim == 2 and points.shape[1] == 3 and len(points) > 0
@@ -177,7 +181,7 @@ def check_instance(item: Any, kind: str, where: str, source: str) -> Any:
             raise _fail(source, where, f"'attribute' expected an integer in 0..{N_TRAFFIC_ATTRIBUTES - 1}, "
                                        f"got {attribute!r}")
     _confidence(item["confidence"], where, source)
-    return item["id"]
+    return instance_id
 
 
 def check_matrix(value: Any, name: str, shape: tuple[int, int], meaning: str, where: str, source: str) -> None:
