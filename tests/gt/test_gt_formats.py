@@ -22,7 +22,7 @@ from topomask.gt import (
     write_data_dict,
     write_info_json,
 )
-from topomask.gt.formats import frame_to_json, info_json_path
+from topomask.gt.formats import dumps_portable, frame_to_json, info_json_path
 
 
 def make_frame(segment: str = "10073", ts: int = 315966265249927216, lanes: int = 3) -> dict:
@@ -115,6 +115,14 @@ def test_collect_subsamples_eval_parts_and_keys_by_strings(tmp_path: Path) -> No
     (tmp_path / "x.pkl").write_bytes(pickle.dumps({"a": 1}))
     with pytest.raises(OpenLaneFormatError, match="keyed by"):
         read_collection(tmp_path / "x.pkl")
+
+
+def test_portable_pickles_keep_every_array_shape_and_dtype() -> None:
+    arrays = [np.array(3.5), np.array(7, np.int8), np.arange(6.0).reshape(2, 3).T, np.zeros((0, 3), np.float32),
+              np.eye(3)[:, ::2]]
+    for array in arrays:
+        back = pickle.loads(dumps_portable(array))
+        assert back.shape == array.shape and back.dtype == array.dtype and np.array_equal(back, array), array.shape
 
 
 @pytest.mark.parametrize(("change", "message"), [

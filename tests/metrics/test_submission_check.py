@@ -7,8 +7,6 @@ from __future__ import annotations
 
 import pickle
 import re
-import sys
-import types
 from collections.abc import Callable
 from pathlib import Path
 
@@ -29,7 +27,6 @@ KEY = KEYS[0]
 SOURCE = "sub.pkl"
 META = {"method": "TopoMaskV3 (fusion)", "e2e": True, "team": "topomask", "authors": ["A. Author"],
         "e-mail": "a@example.org", "institution / company": "Example", "country / region": "DE"}
-ISO3166_MISSING = "not checked against ISO 3166"
 
 
 def successor_topology(n: int) -> np.ndarray:
@@ -191,8 +188,7 @@ def test_the_valid_submission_has_what_the_rules_need() -> None:
 
 def test_a_lit_submission_passes() -> None:
     for output_type in ("bezier", "mask", "fusion"):
-        warnings = check_submission(valid_submission(output_type), gt_keys=KEYS, source=SOURCE)
-        assert all(ISO3166_MISSING in w for w in warnings), warnings
+        assert check_submission(valid_submission(output_type), gt_keys=KEYS, source=SOURCE) == []
 
 
 @pytest.mark.parametrize("rule", list(RULES))
@@ -223,39 +219,25 @@ def test_frames_must_be_the_gt_frames() -> None:
 def test_a_missing_meta_key_is_a_warning(key: str) -> None:
     sub = valid_submission()
     del sub[key]
-    warnings = [w for w in check_submission(sub, source=SOURCE) if ISO3166_MISSING not in w]
+    warnings = check_submission(sub, source=SOURCE)
     assert warnings == [w for w in warnings if w.startswith(f"{SOURCE}: missing meta key {key!r} (")]
     assert len(warnings) == 1
 
 
-@pytest.fixture
-def iso3166_knows_only_germany(monkeypatch: pytest.MonkeyPatch) -> None:
-    """An ``iso3166`` stand-in whose ``countries.get`` knows Germany only (raises KeyError as the real one)."""
-    known = {"DE", "DEU", "GERMANY", "276"}
-
-    def get(value: str) -> str:
-        if value.upper() not in known:
-            raise KeyError(value)
-        return "Germany"
-
-    monkeypatch.setitem(sys.modules, "iso3166", types.SimpleNamespace(countries=types.SimpleNamespace(get=get)))
-
-
-def test_the_country_must_be_iso3166(iso3166_knows_only_germany: None) -> None:
+@pytest.mark.parametrize("country", ["DE", "Germany", "DEU", "276"])
+def test_iso3166_names_and_codes_pass(country: str) -> None:
     sub = valid_submission()
+    sub["country / region"] = country
     assert check_submission(sub, source=SOURCE) == []
+
+
+def test_the_country_must_be_iso3166() -> None:
+    sub = valid_submission()
     sub["country / region"] = "Atlantis"
     with pytest.raises(SubmissionFormatError, match=re.escape(
             f"{SOURCE}: meta key 'country / region': expected a valid ISO 3166 country name or code, "
             f"got 'Atlantis'")):
         check_submission(sub, source=SOURCE)
-
-
-def test_an_unverifiable_country_is_a_warning(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setitem(sys.modules, "iso3166", None)  # import raises ImportError
-    assert check_submission(valid_submission(), source=SOURCE) == [
-        f"{SOURCE}: 'country / region' 'DE' not checked against ISO 3166 (the iso3166 package is not installed; "
-        f"the devkit checks it)"]
 
 
 def test_write_and_load_round_trip_numpy_scalars_portably(tmp_path: Path) -> None:

@@ -207,7 +207,7 @@ class PortablePickler(pickle.Pickler):
 
     def reducer_override(self, obj: Any) -> Any:
         if type(obj) is np.ndarray and obj.dtype.kind in "biufc":
-            return np.array, (_ArrayBytes(np.ascontiguousarray(obj)),)
+            return np.array, (_ArrayBytes(obj if obj.flags.c_contiguous else obj.copy(order="C")),)
         if type(obj) is _ArrayBytes:
             a = obj.array
             return np.ndarray, (a.shape, a.dtype.str, a.tobytes())

@@ -114,6 +114,7 @@ def validate(cfg: DictConfig, choices: Mapping[str, str | None]) -> None:
     _check_in("decode.fit_axis", cfg.decode.get("fit_axis", "label"), FIT_AXES)
     if task == "predict":
         _check_in("predict.split", (cfg.get("predict") or {}).get("split"), PREDICT_PARTS)
+        _check_submission_meta(cfg)
     if not 0.0 < float(cfg.decode.tau) < 1.0:
         raise ConfigError(f"decode.tau={cfg.decode.tau!r} must lie in (0, 1)")
     if task == "train":
@@ -127,7 +128,7 @@ def _check_openlane_v2_release(cfg: DictConfig) -> None:
     Its GT is released at +-50 m x +-25 m with no LiDAR; ``data=av2_logs`` builds the GT at any range and split
     from the AV2 sensor logs (LiDAR included), so those messages point there."""
     from topomask.gt.formats import OpenLaneFormatError, read_data_dict
-    from topomask.gt.release import ReleaseLayoutError, detect_layout
+    from topomask.gt.release import ReleaseLayoutError, detect_layout, split_file_for
 
     if cfg.range.get("name") != "r50":
         raise ConfigError(
@@ -139,26 +140,39 @@ def _check_openlane_v2_release(cfg: DictConfig) -> None:
             f"sensor={sensor.get('name')} on data=openlane_v2: OpenLane-V2 ships no LiDAR; use sensor=camera, or "
             "data=av2_logs data.root=<AV2 sensor logs> (the AV2 logs carry the LiDAR sweeps)")
     split = cfg.split.get("name")
-    release_file = cfg.split.get("release_file")
+    release_file = split_file_for(str(split), cfg.split.get("release_file"), cfg.data.get("split_dir"))
     if split != "original" and release_file is None:
         raise ConfigError(
             f"split={split} on data=openlane_v2 needs the TopoMaskV3 authors' split JSON (data_dict format, "
             "{train|val|test: {segment: [frames]}}; data/Subset-A-<split>/data_dict_subset_A_<split>.json of "
-            "artest08/OpenLane-V2, branch different_splits), passed as split.release_file=/path; or use "
-            "data=av2_logs, whose GT topomask.gt builds for every split")
+            "artest08/OpenLane-V2, branch different_splits), passed as split.release_file=/path or as the folder "
+            "of all four, data.split_dir=/path; or use data=av2_logs, whose GT topomask.gt builds for every split")
     if release_file is not None:
         try:
             parts = read_data_dict(release_file)
         except OpenLaneFormatError as err:
-            raise ConfigError(f"split.release_file: {err}") from None
+            raise ConfigError(f"split={split}: {err}") from None
         empty = [part for part in ("train", "val") if not parts.get(part)]
         if empty:
-            raise ConfigError(f"split.release_file={release_file}: no {' / '.join(empty)} segments (expected "
+            raise ConfigError(f"split={split}: {release_file}: no {' / '.join(empty)} segments (expected "
                               "the data_dict format with train and val sections)")
     try:
         detect_layout(cfg.data.root)
     except ReleaseLayoutError as err:
         raise ConfigError(str(err)) from None
+
+
+def _check_submission_meta(cfg: DictConfig) -> None:
+    """``task=predict`` writes test-server submissions: the devkit's ``check_results`` rejects one whose country is
+    not ISO 3166, so ``submission.country`` must be one before the network runs."""
+    from iso3166 import countries
+
+    country = str((cfg.get("submission") or {}).get("country") or "")
+    try:
+        countries.get(country)
+    except (KeyError, ValueError):
+        raise ConfigError(f"submission.country={country!r}: task=predict needs an ISO 3166 country name or code "
+                          "(the devkit's check_results rejects others), e.g. submission.country=DE") from None
 
 
 def arch_pins(arch: str) -> dict[str, str]:

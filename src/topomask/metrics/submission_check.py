@@ -42,6 +42,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from iso3166 import countries
 
 from topomask.gt.formats import PortablePickler
 from topomask.io import write_atomic
@@ -71,35 +72,21 @@ def _type_name(value: Any) -> str:
     return type(value).__name__
 
 
-def _iso3166_countries() -> Any | None:
-    """``iso3166.countries`` (what the devkit checks the country with), or None where it is not installed."""
-    try:
-        from iso3166 import countries
-    except ImportError:
-        return None
-    return countries
-
-
 def _missing_meta(source: str, key: str) -> str:
     why = ("the devkit accepts the file but does not count it as a valid submission" if key in DEVKIT_META_KEYS
            else "the test server's form asks for it; the devkit does not read it")
     return f"{source}: missing meta key {key!r} ({why})"
 
 
-def _check_country(value: str, source: str) -> list[str]:
-    """Raise unless ``value`` is an ISO 3166 country name or code; a warning where that cannot be verified."""
+def _check_country(value: str, source: str) -> None:
+    """Raise unless ``value`` is an ISO 3166 country name or code (``iso3166``, as the devkit checks it)."""
     where = "meta key 'country / region'"
     if not value.strip():
         raise _fail(source, where, "expected a valid ISO 3166 country name or code, got ''")
-    countries = _iso3166_countries()
-    if countries is None:
-        return [f"{source}: 'country / region' {value!r} not checked against ISO 3166 (the iso3166 package is "
-                f"not installed; the devkit checks it)"]
     try:
         countries.get(value)
     except (KeyError, ValueError):
         raise _fail(source, where, f"expected a valid ISO 3166 country name or code, got {value!r}") from None
-    return []
 
 
 def check_meta(submission: Mapping[str, Any], source: str = "submission") -> list[str]:
@@ -117,7 +104,7 @@ def check_meta(submission: Mapping[str, Any], source: str = "submission") -> lis
         if not isinstance(value, str):
             raise _fail(source, f"meta key {key!r}", f"expected a str, got {_type_name(value)}")
         if key == "country / region":
-            warnings += _check_country(value, source)
+            _check_country(value, source)
     if "authors" not in submission:
         warnings.append(_missing_meta(source, "authors"))
     else:
