@@ -3,6 +3,9 @@
 name: openlane_v2
 source: openlane_v2
 root: ???              # folder holding data_dict_subset_A_*.pkl or the info JSON tree
+# folder of the TopoMaskV3 authors' split JSONs, data_dict_subset_A_<near|farA|farB|farC>.json: split=<name> re-splits
+# the release with its file (split.release_file=/path overrides it for one split); null: only split=original
+split_dir: null
 cache_dir: ${paths.cache_dir}
 representation: centerline
 image_preprocess: paper         # topomask.model.bev.IMAGE_PREPROCESS key: tiny (synthetic 1/16-AV2 images) | paper | av2_tiny

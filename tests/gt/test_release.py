@@ -18,6 +18,7 @@ from topomask.gt.release import (
     detect_layout,
     release_collections,
     resplit,
+    split_file_for,
     write_release_tree,
 )
 
@@ -95,7 +96,8 @@ def test_info_tree_is_collected_with_the_devkit_point_intervals_and_reused(tmp_p
     assert all("annotation" not in frame for frame in test.values())
     assert next(iter(val.values()))["pose"]["rotation"].dtype == np.float64
     stamp = paths["train"].stat().st_mtime_ns
-    assert collect_info_tree(layout, ("train",), tmp_path / "cache", "id-1", progress=False) == {"train": paths["train"]}
+    again = collect_info_tree(layout, ("train",), tmp_path / "cache", "id-1", progress=False)
+    assert again == {"train": paths["train"]}
     assert paths["train"].stat().st_mtime_ns == stamp
     collect_info_tree(layout, ("train",), tmp_path / "cache", "id-2", progress=False)
     assert paths["train"].stat().st_mtime_ns != stamp
@@ -159,3 +161,10 @@ def test_resplit_names_frames_the_release_lacks_or_without_annotation(tmp_path: 
     with pytest.raises(ReleaseSplitError, match=r"lists 1 frames the release lacks \(first: "
                                                 r"\['train/99999/315970276749927222'\]\)"):
         resplit(paths, unannotated, "near")
+
+
+def test_a_geographic_split_takes_its_file_from_the_split_folder_unless_one_is_given() -> None:
+    assert split_file_for("farB", None, "/splits") == "/splits/data_dict_subset_A_farB.json"
+    assert split_file_for("farB", "/mine.json", "/splits") == "/mine.json"
+    assert split_file_for("original", None, "/splits") is None
+    assert split_file_for("near", None, None) is None

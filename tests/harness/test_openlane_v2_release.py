@@ -94,6 +94,8 @@ def test_a_split_file_trains_on_exactly_its_segments(releases: dict, tmp_path: P
     datamodule = stack.datamodule(cfg)
     datamodule.setup("fit")
     assert set(datamodule.datasets["train"].keys) == set(train)  # what the trainer loads
+    from_folder = _cfg(release.root, tmp_path, "split=farA", f"data.split_dir={tmp_path}")
+    assert stack.dataset(from_folder)["train"] == built["train"]  # data_dict_subset_A_farA.json in data.split_dir
 
 
 @pytest.mark.parametrize("override,message", [

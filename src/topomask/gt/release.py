@@ -56,6 +56,22 @@ REQUIRED_PARTS = ("train", "val")
 COLLECTED_MARKER = "COLLECTED.json"
 
 
+#: the TopoMaskV3 fork's file name of a geographic split's JSON
+SPLIT_FILE_NAME = "data_dict_subset_A_{split}.json"
+
+
+def split_file_for(split: str, release_file: str | None, split_dir: str | None) -> str | None:
+    """The split JSON a job re-splits the release with: ``release_file`` (``split.release_file``) where set; else,
+    for a split other than ``original``, ``<split_dir>/data_dict_subset_A_<split>.json`` (the fork's name) where
+    ``split_dir`` (``data.split_dir``) is set; else ``None`` (the official split, or an error for a geographic
+    one, raised by the config validation)."""
+    if release_file is not None:
+        return str(release_file)
+    if split != "original" and split_dir is not None:
+        return str(Path(split_dir) / SPLIT_FILE_NAME.format(split=split))
+    return None
+
+
 class ReleaseLayoutError(FileNotFoundError):
     """``data.root`` is not an OpenLane-V2 release in either layout; the message names the root and the layout."""
 

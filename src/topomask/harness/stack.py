@@ -124,13 +124,19 @@ def _openlane_v2_dataset(root: str, cache_dir: str, split: str, release_file: st
     return {**built, "data_root": str(layout.root), "stats": stats}
 
 
+def split_file(cfg: DictConfig) -> str | None:
+    """The split JSON ``cfg`` re-splits its data with (:func:`topomask.gt.release.split_file_for`:
+    ``split.release_file``, else ``data.split_dir``'s file for a geographic split), or ``None``."""
+    from topomask.gt.release import split_file_for
+
+    return split_file_for(str(cfg.split.name), cfg.split.get("release_file"), cfg.data.get("split_dir"))
+
+
 def dataset(cfg: DictConfig) -> dict[str, Any]:
     """Build or reuse the OpenLane-V2 collections of ``cfg``: train / val pickle paths, data root, stats."""
     data = cfg.data
     if data.source == "openlane_v2":
-        release_file = cfg.split.get("release_file")
-        return _openlane_v2_dataset(str(data.root), str(data.cache_dir), str(cfg.split.name),
-                                    None if release_file is None else str(release_file))
+        return _openlane_v2_dataset(str(data.root), str(data.cache_dir), str(cfg.split.name), split_file(cfg))
     spec = {
         "source": data.source, "logs": data.get("root") if data.source == "av2" else None,
         "preset": data.get("preset"), "world_seed": data.get("world_seed"), "root": data.get("root"),
@@ -145,7 +151,7 @@ def fingerprint(cfg: DictConfig) -> str:
     """Identity of the data beyond its config: GT generator version; for the synthetic world its config hash
     (which carries the world generator's version); for real data the release on disk
     (:func:`topomask.harness.data_identity.release_identity`: root and file metadata); and a split file's
-    path and metadata (``split.release_file``, :func:`file_identity`) where one is set. Part of the training and
+    path and metadata (:func:`split_file`, :func:`file_identity`) where one is used. Part of the training and
     data hashes, so a new world, GT version or release never reuses runs made on another."""
     from topomask.gt.build import GT_VERSION
 
@@ -159,8 +165,8 @@ def fingerprint(cfg: DictConfig) -> str:
 
         unset = OmegaConf.is_missing(cfg.data, "root")  # data.root=??? fails where the data is read
         view["release"] = None if unset else release_identity(cfg.data.source, cfg.data.root)
-    if cfg.split.get("release_file") is not None:
-        view["split_file"] = file_identity(cfg.split.release_file)
+    if split_file(cfg) is not None:
+        view["split_file"] = file_identity(split_file(cfg))
     return digest(view)
 
 
@@ -313,7 +319,7 @@ def predict_frames(cfg: DictConfig, part: str) -> tuple[dict[Any, Any], str]:
     from topomask.gt import read_collection
 
     data = cfg.data
-    if data.source == "openlane_v2" and cfg.split.get("release_file") is None:
+    if data.source == "openlane_v2" and split_file(cfg) is None:
         from topomask.gt.release import detect_layout, release_collections
         from topomask.harness.data_identity import release_identity
 
