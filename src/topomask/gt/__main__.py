@@ -36,7 +36,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                         "its log lists")
     parser.add_argument("--lane-types", default=None, help="comma-separated AV2 lane types kept as centerlines "
                         "(default all: VEHICLE,BIKE,BUS)")
-    parser.add_argument("--info-json", action="store_true", help="also write per-frame info JSONs")
+    parser.add_argument("--info-json", action="store_true", help="also write the split as an OpenLane-V2 release "
+                        "in the official layout under <out>/release/<split>/ (info JSONs, linked images)")
     parser.add_argument("--workers", type=int, default=None, help="processes (default: CPU count)")
     parser.add_argument("--skip-bad-logs", action="store_true", help="write the split even if some logs failed")
     parser.add_argument("--seed", type=int, default=0, help="seed of the random original split of unmatched logs")
