@@ -53,7 +53,9 @@ hashing:
   # `arch` options are @package _global_ presets: they add no `arch` node and enter the hash through the
   # attention / matcher / heads they select (arch=topobda equals those choices made by hand, one run);
   # listed so that a key an arch option ever sets under `arch.` is hashed too
-  train_keys: [data, split, range, sensor, bev, model, arch, attention, matcher, heads, trainer, seed, pipeline]
+  # `scale` (conf/scale, +scale=cpu) keeps a scale's runs apart; absent keys are not hashed, so adding one to this
+  # list changes no existing hash
+  train_keys: [data, split, range, sensor, bev, model, arch, attention, matcher, heads, trainer, seed, pipeline, scale]
   # pipeline builders that define what is trained (decoder / evaluator are eval-time)
   pipeline_keys: [fingerprint, prepare, datamodule, module]
   # trainer keys that change where/how fast a run executes, not what it learns

@@ -105,9 +105,8 @@ claims:
           OLS_l"
 
   - id: postprocess_threshold
-    title: "P4+Arc beats every other post-processing; tau = 0.95 is no worse than tau = 0.8 or 0.5 (the two tau
-      effects test flatness near 0.95 as a difference >= 0: the paper's OLS_l is 40.3 from 0.7 to 0.95, 40.2 at
-      0.5)"
+    title: "P4+Arc beats every other post-processing; OLS_l is flat in tau near 0.95 (within 1 point of tau = 0.8
+      and 0.5; the paper's OLS_l is 40.3 from 0.7 to 0.95, 40.2 at 0.5)"
     paper_tables: [S4, S5]
     effects:
       - name: "P4+Arc over no post-processing"
@@ -155,22 +154,26 @@ claims:
         minus: [{postprocess: p3_arc}]
         paper: 0.4
         paper_source: "Table S4 (table:postprocess_analysis): P4+Arc 40.7 vs P3+Arc 40.3 OLS_l"
-      - name: "tau 0.95 no worse than tau 0.8 (expected >= 0: flat)"
+      - name: "tau 0.95 against tau 0.8"
         sweep: threshold
         output_type: mask
         topology: remapped
         metric: OLS_l
         plus: [{tau: 0.95}]
         minus: [{tau: 0.8}]
+        expect: flat
+        tolerance: 1.0
         paper: 0.0
         paper_source: "Table S5 (table:threshold_analysis): tau 0.95 40.3 vs tau 0.80 40.3 OLS_l"
-      - name: "tau 0.95 no worse than tau 0.5 (expected >= 0)"
+      - name: "tau 0.95 against tau 0.5"
         sweep: threshold
         output_type: mask
         topology: remapped
         metric: OLS_l
         plus: [{tau: 0.95}]
         minus: [{tau: 0.5}]
+        expect: flat
+        tolerance: 1.0
         paper: 0.1
         paper_source: "Table S5 (table:threshold_analysis): tau 0.95 40.3 vs tau 0.50 40.2 OLS_l"
 

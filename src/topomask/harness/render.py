@@ -240,8 +240,10 @@ def to_csv(agg: pd.DataFrame) -> str:
     return agg.to_csv(index=False, float_format="%.4f")
 
 
-def bar_chart(spec: TableSpec, mean: pd.DataFrame, std: pd.DataFrame, path: Path) -> Path:
-    """Grouped bars: one group per column, one bar per measured row, std as error bars.
+def bar_chart(spec: TableSpec, mean: pd.DataFrame, std: pd.DataFrame, path: Path, description: str | None = None
+              ) -> Path:
+    """Grouped bars: one group per column, one bar per measured row, std as error bars; ``description`` (e.g. the
+    command and commits that made it) goes into the PNG's ``Description`` text chunk.
 
     Columns whose metrics have different scales (e.g. percentages next to keyframe counts) get one
     panel each with its own y axis, labelled by the scale.
@@ -280,6 +282,6 @@ def bar_chart(spec: TableSpec, mean: pd.DataFrame, std: pd.DataFrame, path: Path
                frameon=False)
     fig.tight_layout(rect=(0, 0, 1, 0.86))
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=120, metadata={"Description": description} if description else None)
     plt.close(fig)
     return path

@@ -176,7 +176,8 @@ def _next_attempt(job_dir: Path, resumed_from: int | None) -> int:
 def fit(cfg: DictConfig, job_dir: Path) -> tuple[pl.LightningModule, pl.LightningDataModule, dict[str, Any]]:
     """Fit the configured model in ``job_dir``, resuming from ``last.ckpt`` when present.
 
-    Returns the fitted module, the datamodule and facts for the record (resumed step, steps, timings).
+    Returns the fitted module, the datamodule and facts for the record (resumed step, steps, timings: ``fit_s``
+    wall and ``fit_cpu_s`` CPU seconds of this process, all its threads, of this attempt's fit).
     """
     pl.seed_everything(int(cfg.seed), workers=True, verbose=False)
     datamodule = builder(cfg, "datamodule")(cfg)
@@ -187,15 +188,16 @@ def fit(cfg: DictConfig, job_dir: Path) -> tuple[pl.LightningModule, pl.Lightnin
     trainer = build_trainer(cfg, job_dir, attempt, run_name=job_dir.name)
     if resumed_from is not None:
         print(f"[topomask] resuming {job_dir} from step {resumed_from} ({ckpt})")
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     trainer.fit(module, datamodule=datamodule, ckpt_path=str(ckpt) if ckpt is not None else None)
-    fit_s = time.perf_counter() - start
+    fit_s, fit_cpu_s = time.perf_counter() - start, time.process_time() - cpu_start
     final = job_dir / "checkpoints" / "last.ckpt"
     trainer.save_checkpoint(final)
     facts = {
         "resumed_from_step": resumed_from,
         "steps": int(trainer.global_step),
         "fit_s": fit_s,
+        "fit_cpu_s": fit_cpu_s,
         "checkpoint": str(final),
         "attempt": attempt,
         "batch": batch_facts(trainer),
@@ -238,7 +240,7 @@ def train(cfg: DictConfig, overrides: list[str] | None = None) -> TaskResult:
             "train",
             key,
             evaluation.record.metrics,
-            {"fit": facts["fit_s"], "total": time.perf_counter() - start},
+            {"fit": facts["fit_s"], "fit_cpu": facts["fit_cpu_s"], "total": time.perf_counter() - start},
             overrides=list(overrides or []),
             resumed_from_step=facts["resumed_from_step"],
             steps=facts["steps"],

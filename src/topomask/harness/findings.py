@@ -1,0 +1,346 @@
+"""The paper's findings measured at one scale: claims as data, effects over seeds, verdicts, and the files.
+
+A findings file (``conf/findings/<scale>.yaml``) names the sweep set (sweep -> extra overrides, beyond
+``+scale=<scale> seed=<seeds>``), the cells cut for the compute budget, and the claims. A claim holds one or more
+**effects**, each a signed sum of table cells of one sweep: ``sum(plus) - sum(minus)`` of one metric (x100, as
+the tables show it), which the claim predicts to be positive. Cells are selected on the tidy fields of the sweep's
+records (:func:`topomask.harness.tables.collect`: the sweep's ``report.fields``, plus ``output_type``,
+``topology``, ``metric``), baselines included.
+
+Per effect and seed the value is computed from that seed's records; over the seeds, the mean and the two-sided 95%
+Student-t interval (``n - 1`` degrees of freedom; no interval below two seeds). **Verdict rule** (stated in
+FINDINGS.md too):
+
+* an effect predicted positive (``expect: positive``, the default) is *reproduced* when its interval lies above 0,
+  *not reproduced* when it lies below 0, and *inconclusive* otherwise (the interval holds 0, fewer than two seeds,
+  or a cell without a record);
+* an effect predicted flat (``expect: flat``, with a ``tolerance`` in table points) is *reproduced* when its
+  interval lies within ``[-tolerance, +tolerance]``, *not reproduced* when it lies wholly outside, and
+  *inconclusive* otherwise;
+* a claim is *reproduced* when all its effects are, *not reproduced* when any of them is not, and *inconclusive*
+  otherwise.
+
+:func:`write_findings` writes ``FINDINGS.md`` and ``manifest.json`` (every cell: its table, overrides, the exact
+command that makes it from an empty folder, its training minutes, its recorded metrics) from the records alone, so
+regenerating them from the same records gives the same bytes. Both name the command that produced them and the
+commits the records were made at (never the commit of the report run, which would change the bytes).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shlex
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+from omegaconf import OmegaConf
+from scipy import stats
+
+from topomask.baselines import BASELINE_TYPES
+from topomask.harness.records import read_record
+from topomask.harness.status import cell_record
+from topomask.harness.sweeps import Cell, sweep_cells, sweep_file
+from topomask.harness.tables import TableSpec, collect
+from topomask.io import write_bytes_atomic
+
+VERDICTS = ("reproduced", "not reproduced", "inconclusive")
+CONFIDENCE = 0.95
+VERDICT_RULE = (
+    "An effect the paper predicts positive is **reproduced** when its 95% interval over seeds (two-sided Student "
+    "t, n - 1 degrees of freedom) lies above 0, **not reproduced** when it lies below 0, and **inconclusive** "
+    "otherwise (the interval holds 0, fewer than two seeds, or a cell without a record). An effect the paper "
+    "predicts flat (marked 'flat within ±t') is reproduced when its interval lies within [-t, +t], not reproduced "
+    "when it lies wholly outside, inconclusive otherwise. A claim is reproduced when all its effects are, not "
+    "reproduced when any of them is not, and inconclusive otherwise.")
+EXPECTATIONS = ("positive", "flat")
+SELECTOR_DEFAULTS = ("output_type", "topology", "metric")
+
+
+@dataclass(frozen=True)
+class Effect:
+    """``sum(plus) - sum(minus)`` over cells of ``sweep`` (x100), predicted > 0.
+
+    Attributes:
+        plus, minus: cell selectors, ``{tidy field: value}``, over ``defaults`` (``output_type``, ``topology``,
+            ``metric``); each must match exactly one cell per seed.
+        paper: the paper's value of the same effect (x100), or None where the paper lacks a cell.
+        expect / tolerance: ``positive`` (the claim predicts > 0) or ``flat`` (within ``+-tolerance``, x100).
+    """
+
+    name: str
+    sweep: str
+    plus: tuple[Mapping[str, Any], ...]
+    minus: tuple[Mapping[str, Any], ...]
+    defaults: Mapping[str, Any] = field(default_factory=dict)
+    paper: float | None = None
+    paper_source: str = ""
+    expect: str = "positive"
+    tolerance: float = 0.0
+
+    def selectors(self) -> list[tuple[int, dict[str, Any]]]:
+        """``(sign, full selector)`` of every term."""
+        return [(sign, {**self.defaults, **sel}) for sign, group in ((1, self.plus), (-1, self.minus)) for sel in group]
+
+
+@dataclass(frozen=True)
+class Claim:
+    id: str
+    title: str
+    paper_tables: tuple[str, ...]
+    effects: tuple[Effect, ...]
+
+
+def _overrides(value: Any) -> tuple[str, ...]:
+    """A sweep's extra overrides: a list of override strings (quote those with commas in YAML), or one string of
+    whitespace-separated overrides."""
+    if value is None:
+        return ()
+    return tuple(shlex.split(value)) if isinstance(value, str) else tuple(str(v) for v in value)
+
+
+@dataclass(frozen=True)
+class FindingsSpec:
+    """A findings file (module docstring)."""
+
+    scale: str
+    seeds: tuple[int, ...]
+    sweeps: Mapping[str, tuple[str, ...]]
+    claims: tuple[Claim, ...]
+    cuts: tuple[str, ...] = ()
+    source: str = ""
+
+    @classmethod
+    def load(cls, path: str | Path) -> FindingsSpec:
+        """Parse ``path``; every effect's sweep must be in ``sweeps``.
+
+        Raises:
+            ValueError: a missing key or an effect on a sweep outside the set (naming the file and the claim).
+        """
+        data = OmegaConf.to_container(OmegaConf.load(path), resolve=True)
+        assert isinstance(data, dict)
+        for key in ("scale", "seeds", "sweeps", "claims"):
+            if key not in data:
+                raise ValueError(f"{path}: missing key {key!r} (a findings file has scale, seeds, sweeps, claims)")
+        claims = []
+        for claim in data["claims"]:
+            effects = []
+            for item in claim["effects"]:
+                if item["sweep"] not in data["sweeps"]:
+                    raise ValueError(f"{path}: claim {claim['id']}: effect {item['name']!r} uses sweep "
+                                     f"{item['sweep']!r}, which is not in the file's sweeps")
+                effects.append(Effect(
+                    name=str(item["name"]), sweep=str(item["sweep"]),
+                    plus=tuple(item.get("plus") or ()), minus=tuple(item.get("minus") or ()),
+                    defaults={k: item[k] for k in SELECTOR_DEFAULTS if k in item},
+                    paper=None if item.get("paper") is None else float(item["paper"]),
+                    paper_source=str(item.get("paper_source", "")), expect=str(item.get("expect", "positive")),
+                    tolerance=float(item.get("tolerance", 0.0))))
+                if effects[-1].expect not in EXPECTATIONS:
+                    raise ValueError(f"{path}: claim {claim['id']}: effect {item['name']!r}: expect must be one of "
+                                     f"{list(EXPECTATIONS)}, got {effects[-1].expect!r}")
+            claims.append(Claim(str(claim["id"]), str(claim["title"]), tuple(claim.get("paper_tables") or ()),
+                                tuple(effects)))
+        return cls(scale=str(data["scale"]), seeds=tuple(int(s) for s in data["seeds"]),
+                   sweeps={str(k): _overrides(v) for k, v in data["sweeps"].items()}, claims=tuple(claims),
+                   cuts=tuple(data.get("cuts") or ()), source=str(path))
+
+    def overrides(self, sweep: str) -> list[str]:
+        """The command-line overrides of ``sweep`` in this findings set (``+scale``, seeds, cuts)."""
+        return [f"+scale={self.scale}", "seed=" + ",".join(map(str, self.seeds)), *self.sweeps[sweep]]
+
+    def command(self, sweep: str) -> str:
+        """The command that runs ``sweep``'s cells (all seeds)."""
+        return " ".join(["python -m topomask.run", f"sweeps={sweep}", *self.overrides(sweep)])
+
+
+@dataclass(frozen=True)
+class EffectResult:
+    """An effect measured: per-seed values (NaN: a cell without a record), mean, interval, verdict."""
+
+    effect: Effect
+    per_seed: Mapping[int, float]
+    mean: float
+    low: float
+    high: float
+    n: int
+    verdict: str
+
+
+def interval(values: Sequence[float], confidence: float = CONFIDENCE) -> tuple[float, float, float, int]:
+    """``(mean, low, high, n)`` of the finite ``values``: the two-sided Student-t interval (NaN bounds below two
+    values; zero width when all values are equal)."""
+    finite = [v for v in values if math.isfinite(v)]
+    n = len(finite)
+    if n == 0:
+        return math.nan, math.nan, math.nan, 0
+    mean = sum(finite) / n
+    if n < 2:
+        return mean, math.nan, math.nan, n
+    sd = math.sqrt(sum((v - mean) ** 2 for v in finite) / (n - 1))
+    half = float(stats.t.ppf(0.5 + confidence / 2, n - 1)) * sd / math.sqrt(n)
+    return mean, mean - half, mean + half, n
+
+
+def effect_verdict(low: float, high: float, complete: bool, expect: str = "positive", tolerance: float = 0.0
+                   ) -> str:
+    """The effect rule of :data:`VERDICT_RULE`."""
+    if not complete or not (math.isfinite(low) and math.isfinite(high)):
+        return "inconclusive"
+    if expect == "flat":
+        if -tolerance <= low and high <= tolerance:
+            return "reproduced"
+        return "not reproduced" if low > tolerance or high < -tolerance else "inconclusive"
+    if low > 0:
+        return "reproduced"
+    if high < 0:
+        return "not reproduced"
+    return "inconclusive"
+
+
+def claim_verdict(verdicts: Sequence[str]) -> str:
+    """The claim rule of :data:`VERDICT_RULE`."""
+    if verdicts and all(v == "reproduced" for v in verdicts):
+        return "reproduced"
+    if any(v == "not reproduced" for v in verdicts):
+        return "not reproduced"
+    return "inconclusive"
+
+
+def _table_spec(sweep: str) -> TableSpec:
+    """The sweep's table spec with no filter and every baseline kept (effects select their cells themselves)."""
+    spec = TableSpec.from_config(sweep_file(sweep).report, source=f"sweeps/{sweep}.yaml")
+    return replace(spec, where={}, baselines=tuple(BASELINE_TYPES))
+
+
+def sweep_tidy(spec: FindingsSpec, sweep: str) -> tuple[pd.DataFrame, list[Cell], list[Cell]]:
+    """``(tidy rows of the records, every cell, cells without a record)`` of ``sweep`` in ``spec``."""
+    cells = sweep_cells(sweep, spec.overrides(sweep))
+    tidy, missing = collect(_table_spec(sweep), cells)
+    return tidy, cells, missing
+
+
+def measure(effect: Effect, tidy: pd.DataFrame, seeds: Sequence[int], scale: float = 100.0) -> EffectResult:
+    """``effect`` per seed on ``tidy`` (a sweep's tidy rows), its interval and verdict.
+
+    Raises:
+        ValueError: a selector names a field the records lack, or matches several rows of one seed.
+    """
+    per_seed: dict[int, float] = {}
+    for seed in seeds:
+        total = 0.0
+        for sign, selector in effect.selectors():
+            rows = tidy[tidy["seed"] == seed] if not tidy.empty else tidy
+            for key, value in selector.items():
+                if not rows.empty and key not in rows:
+                    raise ValueError(f"effect {effect.name!r}: no field {key!r} in sweep {effect.sweep}'s records "
+                                     f"(fields: {sorted(rows.columns)})")
+                rows = rows[rows[key] == value] if not rows.empty else rows
+            if len(rows) > 1:
+                raise ValueError(f"effect {effect.name!r}: selector {selector} matches {len(rows)} rows of seed "
+                                 f"{seed} in sweep {effect.sweep} (add fields to select one cell)")
+            total = total + sign * float(rows["value"].iloc[0]) * scale if len(rows) == 1 else math.nan
+        per_seed[seed] = total
+    mean, low, high, n = interval(list(per_seed.values()))
+    verdict = effect_verdict(low, high, n == len(seeds), effect.expect, effect.tolerance)
+    return EffectResult(effect, per_seed, mean, low, high, n, verdict)
+
+
+def _fmt(value: float | None, digits: int = 1) -> str:
+    return "--" if value is None or not math.isfinite(value) else f"{value:+.{digits}f}"
+
+
+def record_commits(cells: Sequence[Cell]) -> list[str]:
+    """The commits (12 hex digits, ``-dirty`` for a dirty tree) the records of ``cells`` were made at, sorted."""
+    commits = set()
+    for cell in cells:
+        record = cell_record(cell)
+        if record is not None and record.git.get("commit"):
+            commits.add(str(record.git["commit"])[:12] + ("-dirty" if record.git.get("dirty") else ""))
+    return sorted(commits)
+
+
+def _train_minutes(cell: Cell) -> dict[str, float | None]:
+    """The wall and CPU minutes of the cell's training (from its training record; None where not recorded)."""
+    record = cell_record(cell)
+    trained = read_record(Path(record.extra.get("trained_dir", ""))) if record is not None else None
+    if trained is None:
+        return {"train_wall_min": None, "train_cpu_min": None}
+    timings = trained.timings_s
+    cpu = timings.get("fit_cpu")
+    return {"train_wall_min": round(float(timings["fit"]) / 60, 2),
+            "train_cpu_min": None if cpu is None else round(float(cpu) / 60, 2)}
+
+
+def manifest(spec: FindingsSpec, cells: Mapping[str, Sequence[Cell]], command: str) -> dict[str, Any]:
+    """``manifest.json``'s content: every cell of every sweep of the set, with its exact command."""
+    rows = []
+    for sweep, sweep_cells_ in cells.items():
+        for cell in sweep_cells_:
+            record = cell_record(cell)
+            rows.append({
+                "table": sweep,
+                "overrides": list(cell.overrides),
+                "command": "python -m topomask.run " + " ".join(cell.overrides),
+                **_train_minutes(cell),
+                "metrics": None if record is None else record.metrics,
+            })
+    every = [c for group in cells.values() for c in group]
+    return {"scale": spec.scale, "seeds": list(spec.seeds), "command": command,
+            "record_commits": record_commits(every), "cells": rows}
+
+
+def findings_markdown(spec: FindingsSpec, results: Mapping[str, list[EffectResult]], command: str,
+                      commits: Sequence[str], missing: int, total: int) -> str:
+    """``FINDINGS.md``: per claim the paper's numbers, ours with their intervals, and the verdicts."""
+    lines = [f"# The paper's findings at {spec.scale.upper()} scale", "",
+             f"Generated by `{command}` from the run records (made at commit(s) "
+             f"{', '.join(commits) or 'none yet'}); every number is x100, mean over seeds {list(spec.seeds)}, with "
+             "its 95% interval. Tables: the files beside this one; every cell and its command: `manifest.json`.", "",
+             "**Verdict rule.** " + VERDICT_RULE, ""]
+    if missing:
+        lines += [f"**{missing} of {total} cells have no record yet**: their effects are inconclusive.", ""]
+    if spec.cuts:
+        lines += ["**Cells cut for the compute budget:**", "", *[f"- {cut}" for cut in spec.cuts], ""]
+    lines += ["| claim | paper tables | verdict |", "|---|---|---|"]
+    for claim in spec.claims:
+        verdict = claim_verdict([r.verdict for r in results[claim.id]])
+        lines.append(f"| {claim.title} | {', '.join(claim.paper_tables)} | {verdict} |")
+    for claim in spec.claims:
+        verdict = claim_verdict([r.verdict for r in results[claim.id]])
+        lines += ["", f"## {claim.title}", "", f"Paper tables {', '.join(claim.paper_tables)}. Verdict: **{verdict}**.",
+                  "", "| effect | sweep | paper | ours (mean) | 95% interval | seeds | verdict |",
+                  "|---|---|---|---|---|---|---|"]
+        for result in results[claim.id]:
+            effect = result.effect
+            what = ", ".join(f"{k}={v}" for k, v in effect.defaults.items())
+            if effect.expect == "flat":
+                what += f"; flat within ±{effect.tolerance:g}"
+            lines.append(f"| {effect.name} ({what}) | {effect.sweep} | {_fmt(effect.paper)} | {_fmt(result.mean)} | "
+                         f"[{_fmt(result.low)}, {_fmt(result.high)}] | {result.n} | {result.verdict} |")
+        sources = [r.effect.paper_source for r in results[claim.id] if r.effect.paper_source]
+        if sources:
+            lines += ["", "Paper numbers: " + "; ".join(dict.fromkeys(sources)) + "."]
+    return "\n".join(lines) + "\n"
+
+
+def write_findings(spec: FindingsSpec, out_dir: Path, command: str) -> dict[str, Any]:
+    """Measure every claim of ``spec`` from the records and write ``<out_dir>/FINDINGS.md`` and
+    ``manifest.json`` (atomically). Returns ``{"paths", "results", "missing", "total"}``."""
+    tidy: dict[str, pd.DataFrame] = {}
+    cells: dict[str, list[Cell]] = {}
+    missing = 0
+    for sweep in spec.sweeps:
+        tidy[sweep], cells[sweep], lacking = sweep_tidy(spec, sweep)
+        missing += len(lacking)
+    results = {claim.id: [measure(e, tidy[e.sweep], spec.seeds) for e in claim.effects] for claim in spec.claims}
+    total = sum(len(c) for c in cells.values())
+    content = manifest(spec, cells, command)
+    md = findings_markdown(spec, results, command, content["record_commits"], missing, total)
+    paths = {"md": write_bytes_atomic(out_dir / "FINDINGS.md", md.encode()),
+             "manifest": write_bytes_atomic(out_dir / "manifest.json",
+                                            (json.dumps(content, indent=1, sort_keys=True) + "\n").encode())}
+    return {"paths": paths, "results": results, "missing": missing, "total": total}
