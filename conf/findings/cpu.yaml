@@ -10,23 +10,30 @@ scale: cpu
 seeds: [0, 1, 2]
 # the findings sweep set: sweep name -> extra overrides (a list of strings) beyond "+scale=cpu seed=0,1,2";
 # overrides that cut cells for the compute budget go here and each cut is listed under `cuts`
+# sensor=camera_lidar replaces the paper tables' camera-only setting (see `deviations`) in every sweep but T4's
 sweeps:
-  proposal_configurations: []                              # T2, eval-only
-  multiple_proposal_ablation: []                           # T3, eval-only
-  postprocess: []                                          # S4, eval-only
-  threshold: []                                            # S5, eval-only
-  split_wise: ["split=original,near,farA"]                 # T6 (cut: farB, farC)
+  proposal_configurations: [sensor=camera_lidar]           # T2, eval-only
+  multiple_proposal_ablation: [sensor=camera_lidar]        # T3, eval-only
+  postprocess: [sensor=camera_lidar]                       # S4, eval-only
+  threshold: [sensor=camera_lidar]                         # S5, eval-only
+  split_wise: [sensor=camera_lidar, "split=original,near,farA"]   # T6 (cut: farB, farC)
   dataset_splits: []                                       # T1 (task=prepare: split statistics, no training;
                                                            # no effect reads it, listed so claim 3's T1 is reported)
   sensor_modalities_long_range: ["split=original"]         # T4 (cut: near)
-  mask_head_enhancements: ["experiment=enh_base,enh_ml1m,enh_bda"]   # T5 (cut: enh_aux_bezier)
-  metric_modes: []                                         # S3, eval-only (Near: split_wise's near training)
+  mask_head_enhancements: [sensor=camera_lidar, "experiment=enh_base,enh_ml1m,enh_bda"]   # T5 (cut: enh_aux_bezier)
+  metric_modes: [sensor=camera_lidar]                      # S3, eval-only (Near: split_wise's near training)
+deviations:
+  - "Camera + LiDAR instead of the paper's camera-only setting in every table but T4 (T2, T3, T5, T6, S3, S4, S5):
+    at CPU scale the synthetic world's cameras render at 1/16 of AV2's resolution and show the lane paint only
+    within about 12 m, so the camera-only CPU recipe reaches held-out mask DET_l 0.3 (docs/model.md, CPU recipe),
+    which no effect of a few points could be told apart at; the CPU recipe's own sensor, camera + LiDAR, reaches
+    4.8. T4 compares the two sensors, as the paper does."
 cuts:
   - "split_wise: split=original,near,farA only (the paper's table also has farB and farC): 2 trainings per seed
     saved; claim 3 loses near - farB (paper +6.4) and near - farC (paper -0.7: the paper's own mask row has FarC
     above Near, 27.1 vs 26.4), claim 4 loses its farB and farC effects (paper +1.7 / +1.9 mask, +0.7 / +1.4 fusion)"
   - "sensor_modalities_long_range: split=original only (the paper's table also has near): 3 trainings per seed saved
-    (its camera/near/r50 cell is split_wise's near training); claim 5 is measured on the Original split, where
+    (its camera_lidar/near/r50 cell would be split_wise's near training); claim 5 is measured on the Original split, where
     the paper's effect is +8.2 to +9.4"
   - "mask_head_enhancements: experiment=enh_base,enh_ml1m,enh_bda only (the paper's table also has
     enh_aux_bezier): 1 training per seed saved; the table is cumulative (enh_ml1m = auxiliary Bezier head + ML1M),
@@ -38,13 +45,13 @@ cuts:
     = +7.9 OLS_l)"
 # Training count (a training = a sweep's training-relevant overrides x seed; checked with
 # topomask.harness.hashing.train_hash on the composed cells: the sweeps above give 8 distinct hashes per seed):
-#   1. camera / original / r50, TopoMaskV3 (= enh_bda): proposal_configurations, multiple_proposal_ablation,
+#   1. camera_lidar / original / r50, TopoMaskV3 (= enh_bda): proposal_configurations, multiple_proposal_ablation,
 #      postprocess, threshold (eval-only re-decodes), split_wise original, mask_head_enhancements enh_bda,
-#      sensor_modalities_long_range camera / r50
-#   2. camera / near: split_wise near = metric_modes
-#   3. camera / farA: split_wise farA
+#      sensor_modalities_long_range camera_lidar / r50
+#   2. camera_lidar / near: split_wise near = metric_modes
+#   3. camera_lidar / farA: split_wise farA
 #   4-5. mask_head_enhancements enh_base, enh_ml1m
-#   6-8. sensor_modalities_long_range camera / r100, camera_lidar / r50, camera_lidar / r100
+#   6-8. sensor_modalities_long_range camera / r50, camera / r100, camera_lidar / r100
 #   8 per seed x 3 seeds = 24 trainings x 14 min = 336 min = 5.6 h <= 6 h (a ninth configuration would make
 #   27 x 14 = 378 min = 6.3 h). Uncut, the same claims need 1 + 4 (split_wise) + 3 (enhancements) + 6
 #   (sensor_modalities_long_range) + 8 (lidar_gains) = 22 per seed = 66 trainings = 15.4 h.

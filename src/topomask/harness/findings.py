@@ -1,7 +1,8 @@
 """The paper's findings measured at one scale: claims as data, effects over seeds, verdicts, and the files.
 
 A findings file (``conf/findings/<scale>.yaml``) names the sweep set (sweep -> extra overrides, beyond
-``+scale=<scale> seed=<seeds>``), the cells cut for the compute budget, and the claims. A claim holds one or more
+``+scale=<scale> seed=<seeds>``), the cells cut for the compute budget, where the scale departs from the paper's
+setting (``deviations``), and the claims. A claim holds one or more
 **effects**, each a signed sum of table cells of one sweep: ``sum(plus) - sum(minus)`` of one metric (x100, as
 the tables show it), which the claim predicts to be positive. Cells are selected on the tidy fields of the sweep's
 records (:func:`topomask.harness.tables.collect`: the sweep's ``report.fields``, plus ``output_type``,
@@ -111,6 +112,7 @@ class FindingsSpec:
     sweeps: Mapping[str, tuple[str, ...]]
     claims: tuple[Claim, ...]
     cuts: tuple[str, ...] = ()
+    deviations: tuple[str, ...] = ()
     source: str = ""
 
     @classmethod
@@ -146,7 +148,8 @@ class FindingsSpec:
                                 tuple(effects)))
         return cls(scale=str(data["scale"]), seeds=tuple(int(s) for s in data["seeds"]),
                    sweeps={str(k): _overrides(v) for k, v in data["sweeps"].items()}, claims=tuple(claims),
-                   cuts=tuple(data.get("cuts") or ()), source=str(path))
+                   cuts=tuple(data.get("cuts") or ()), deviations=tuple(data.get("deviations") or ()),
+                   source=str(path))
 
     def overrides(self, sweep: str) -> list[str]:
         """The command-line overrides of ``sweep`` in this findings set (``+scale``, seeds, cuts)."""
@@ -305,6 +308,9 @@ def findings_markdown(spec: FindingsSpec, results: Mapping[str, list[EffectResul
         lines += [f"**{missing} of {total} cells have no record yet**: their effects are inconclusive.", ""]
     if spec.cuts:
         lines += ["**Cells cut for the compute budget:**", "", *[f"- {cut}" for cut in spec.cuts], ""]
+    if spec.deviations:
+        lines += ["**Where this scale departs from the paper's setting:**", "",
+                  *[f"- {item}" for item in spec.deviations], ""]
     lines += ["| claim | paper tables | verdict |", "|---|---|---|"]
     for claim in spec.claims:
         verdict = claim_verdict([r.verdict for r in results[claim.id]])
