@@ -152,8 +152,10 @@ class FindingsSpec:
                    source=str(path))
 
     def overrides(self, sweep: str) -> list[str]:
-        """The command-line overrides of ``sweep`` in this findings set (``+scale``, seeds, cuts)."""
-        return [f"+scale={self.scale}", "seed=" + ",".join(map(str, self.seeds)), *self.sweeps[sweep]]
+        """The command-line overrides of ``sweep`` in this findings set (``+scale``, seeds, cuts); a sweep of
+        ``task: prepare`` (split statistics: no training, nothing seeded) gets no seed axis."""
+        seeds = [] if sweep_file(sweep).get("task") == "prepare" else ["seed=" + ",".join(map(str, self.seeds))]
+        return [f"+scale={self.scale}", *seeds, *self.sweeps[sweep]]
 
     def command(self, sweep: str) -> str:
         """The command that runs ``sweep``'s cells (all seeds)."""
