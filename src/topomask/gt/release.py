@@ -96,6 +96,11 @@ class ReleaseLayout:
     pickles: Mapping[str, Path]
     info_parts: tuple[str, ...]
 
+    @property
+    def parts(self) -> tuple[str, ...]:
+        """Every part the release has, as a pickle or as an info tree, in train / val / test order."""
+        return tuple(part for part in PARTS if part in self.pickles or part in self.info_parts)
+
 
 def _has_info_tree(part_dir: Path) -> bool:
     """Whether ``part_dir`` holds at least one ``<segment>/info/<timestamp>.json`` (stops at the first)."""

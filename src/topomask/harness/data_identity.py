@@ -59,6 +59,15 @@ def av2_files(root: Path) -> list[Path]:
     return files
 
 
+def file_identity(path: str | Path) -> dict[str, Any]:
+    """``{"path", "bytes", "mtime_ns"}`` of a file a job reads beside its data (a split file), from its metadata;
+    ``None`` sizes for a path that is no file."""
+    resolved = Path(path).expanduser().resolve()
+    stat = resolved.stat() if resolved.is_file() else None
+    return {"path": str(resolved), "bytes": stat.st_size if stat else None,
+            "mtime_ns": stat.st_mtime_ns if stat else None}
+
+
 def release_identity(source: str, root: str | Path) -> dict[str, Any]:
     """``{"root": resolved root, "files": [(relative path, bytes, mtime_ns), ...]}`` of the release ``source``
     (``"openlane_v2"`` or ``"av2"``) under ``root``; ``files`` is empty when ``root`` is not a folder."""

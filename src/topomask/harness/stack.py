@@ -79,12 +79,15 @@ def _prepared_by_rank_zero(out: Path, split: str, logs: str) -> dict[str, Any]:
             "stats": {}}
 
 
-def file_identity(path: str | Path) -> dict[str, Any]:
-    """``{"path", "bytes", "mtime_ns"}`` of a file a job reads beside its data (a split file), from its metadata."""
-    resolved = Path(path).expanduser().resolve()
-    stat = resolved.stat() if resolved.is_file() else None
-    return {"path": str(resolved), "bytes": stat.st_size if stat else None,
-            "mtime_ns": stat.st_mtime_ns if stat else None}
+def _release_cache(root: str, cache_dir: str) -> tuple[Any, str, Path]:
+    """``(layout, identity digest, cache folder <cache>/openlane_v2/<identity>)`` of the OpenLane-V2 release at
+    ``root`` (:func:`topomask.gt.release.detect_layout`, :func:`topomask.harness.data_identity.release_identity`)."""
+    from topomask.gt.release import detect_layout
+    from topomask.harness.data_identity import release_identity
+
+    layout = detect_layout(root)
+    identity = digest(release_identity("openlane_v2", layout.root))
+    return layout, identity, Path(cache_dir) / "openlane_v2" / identity
 
 
 @lru_cache(maxsize=8)
@@ -94,13 +97,11 @@ def _openlane_v2_dataset(root: str, cache_dir: str, split: str, release_file: st
     geographic re-split of ``release_file``, written once under ``<cache>/openlane_v2/<identity>/splits/<key>/``
     (its split statistics in ``split_stats.json``, written last)."""
     from topomask.gt import write_collection
-    from topomask.gt.release import PARTS, detect_layout, release_collections, resplit
-    from topomask.harness.data_identity import release_identity
+    from topomask.gt.release import release_collections, resplit
+    from topomask.harness.data_identity import file_identity
     from topomask.io import write_json_atomic
 
-    layout = detect_layout(root)
-    identity = digest(release_identity("openlane_v2", layout.root))
-    cache = Path(cache_dir) / "openlane_v2" / identity
+    layout, identity, cache = _release_cache(root, cache_dir)
     if release_file is None:
         paths = release_collections(layout, ("train", "val"), cache, identity)
         return {"train": str(paths["train"]), "val": str(paths["val"]), "data_root": str(layout.root),
@@ -108,8 +109,8 @@ def _openlane_v2_dataset(root: str, cache_dir: str, split: str, release_file: st
     out = cache / "splits" / digest({"split": split, "file": file_identity(release_file)})
     stats_path = out / "split_stats.json"
     if not stats_path.is_file():
-        present = tuple(part for part in PARTS if part in layout.pickles or part in layout.info_parts)
-        collections, split_stats = resplit(release_collections(layout, present, cache, identity), release_file, split)
+        collections, split_stats = resplit(release_collections(layout, layout.parts, cache, identity), release_file,
+                                           split)
         for part in ("train", "val"):
             if not collections.get(part):
                 raise ValueError(f"split.release_file={release_file}: split {split} has no {part} frames")
@@ -151,8 +152,9 @@ def fingerprint(cfg: DictConfig) -> str:
     """Identity of the data beyond its config: GT generator version; for the synthetic world its config hash
     (which carries the world generator's version); for real data the release on disk
     (:func:`topomask.harness.data_identity.release_identity`: root and file metadata); and a split file's
-    path and metadata (:func:`split_file`, :func:`file_identity`) where one is used. Part of the training and
-    data hashes, so a new world, GT version or release never reuses runs made on another."""
+    path and metadata (:func:`split_file`, :func:`topomask.harness.data_identity.file_identity`) where one is
+    used. Part of the training and data hashes, so a new world, GT version or release never reuses runs made on
+    another."""
     from topomask.gt.build import GT_VERSION
 
     view: dict[str, Any] = {"gt_version": GT_VERSION, "world": None}
@@ -165,8 +167,11 @@ def fingerprint(cfg: DictConfig) -> str:
 
         unset = OmegaConf.is_missing(cfg.data, "root")  # data.root=??? fails where the data is read
         view["release"] = None if unset else release_identity(cfg.data.source, cfg.data.root)
-    if split_file(cfg) is not None:
-        view["split_file"] = file_identity(split_file(cfg))
+    used = split_file(cfg)
+    if used is not None:
+        from topomask.harness.data_identity import file_identity
+
+        view["split_file"] = file_identity(used)
     return digest(view)
 
 
@@ -320,16 +325,13 @@ def predict_frames(cfg: DictConfig, part: str) -> tuple[dict[Any, Any], str]:
 
     data = cfg.data
     if data.source == "openlane_v2" and split_file(cfg) is None:
-        from topomask.gt.release import detect_layout, release_collections
-        from topomask.harness.data_identity import release_identity
+        from topomask.gt.release import release_collections
 
-        layout = detect_layout(data.root)
-        present = sorted(set(layout.pickles) | set(layout.info_parts))
-        if part not in present:
+        layout, identity, cache = _release_cache(str(data.root), str(data.cache_dir))
+        if part not in layout.parts:
             raise ValueError(f"predict.split={part}: the release at data.root={layout.root} has no {part} part "
-                             f"(it has {present})")
-        identity = digest(release_identity("openlane_v2", layout.root))
-        path = release_collections(layout, (part,), Path(data.cache_dir) / "openlane_v2" / identity, identity)[part]
+                             f"(it has {list(layout.parts)})")
+        path = release_collections(layout, (part,), cache, identity)[part]
         return read_collection(path, {}), str(layout.root)
     built = dataset(cfg)
     if part not in built:
