@@ -80,17 +80,18 @@ def _figures(spec: TableSpec, cells: list[Cell], out_dir: Path, count: int) -> l
 
 def build_table(
     name: str, overrides: list[str], out_dir: Path, allow_partial: bool, figures: int = 0, baselines: bool = False,
-    provenance: str | None = None,
+    provenance: str | None = None, cells: list[Cell] | None = None,
 ) -> dict[str, Path]:
     """Write ``<out_dir>/<table>.{csv,tex,md,png}`` for sweep ``name``; returns the paths.
 
     ``figures`` > 0 also draws that many frames of the table's first trained run
     (``reports/figures/<table>/``) and links them from the Markdown. ``baselines``: see :func:`_spec`.
     ``provenance`` (a command; the commits of the table's records are added) heads the CSV (``#`` line) and the
-    TeX (``%`` line), ends the Markdown and is the PNG's description.
+    TeX (``%`` line), ends the Markdown and is the PNG's description. ``cells``: the sweep's cells where already
+    composed.
     """
     spec = _spec(name, baselines)
-    cells = sweep_cells(name, overrides)
+    cells = sweep_cells(name, overrides) if cells is None else cells
     tidy, missing = collect(spec, cells)
     if missing and not allow_partial:
         listing = "\n  ".join(status_lines(missing))
@@ -146,15 +147,16 @@ def findings_report(path: Path, out_dir: Path | None, allow_partial: bool, statu
     out_dir = out_dir or Path("reports") / spec.scale
     command = f"python -m topomask.report --findings {path}" + (" --allow-partial" if allow_partial else "")
     failed = 0
+    composed = {sweep: sweep_cells(sweep, spec.overrides(sweep)) for sweep in spec.sweeps}
     for sweep in spec.sweeps:
         try:
             paths = build_table(sweep, spec.overrides(sweep), out_dir, allow_partial, baselines=True,
-                                provenance=command)
+                                provenance=command, cells=composed[sweep])
             print(f"[topomask] {sweep}: " + " ".join(str(p) for p in paths.values()))
         except (MissingCellsError, ConfigError, ValueError) as err:
             print(f"[topomask] {sweep}: {err}", file=sys.stderr)
             failed += 1
-    written = write_findings(spec, out_dir, command)
+    written = write_findings(spec, out_dir, command, composed)
     print(f"[topomask] findings: {written['total'] - written['missing']}/{written['total']} cells with a record; "
           + " ".join(str(p) for p in written["paths"].values()))
     return 1 if failed else 0

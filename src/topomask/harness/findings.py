@@ -221,9 +221,11 @@ def _table_spec(sweep: str) -> TableSpec:
     return replace(spec, where={}, baselines=tuple(BASELINE_TYPES))
 
 
-def sweep_tidy(spec: FindingsSpec, sweep: str) -> tuple[pd.DataFrame, list[Cell], list[Cell]]:
-    """``(tidy rows of the records, every cell, cells without a record)`` of ``sweep`` in ``spec``."""
-    cells = sweep_cells(sweep, spec.overrides(sweep))
+def sweep_tidy(spec: FindingsSpec, sweep: str, cells: list[Cell] | None = None
+               ) -> tuple[pd.DataFrame, list[Cell], list[Cell]]:
+    """``(tidy rows of the records, every cell, cells without a record)`` of ``sweep`` in ``spec`` (``cells``: the
+    sweep's cells when already composed)."""
+    cells = sweep_cells(sweep, spec.overrides(sweep)) if cells is None else cells
     tidy, missing = collect(_table_spec(sweep), cells)
     return tidy, cells, missing
 
@@ -335,14 +337,16 @@ def findings_markdown(spec: FindingsSpec, results: Mapping[str, list[EffectResul
     return "\n".join(lines) + "\n"
 
 
-def write_findings(spec: FindingsSpec, out_dir: Path, command: str) -> dict[str, Any]:
+def write_findings(spec: FindingsSpec, out_dir: Path, command: str,
+                   composed: Mapping[str, list[Cell]] | None = None) -> dict[str, Any]:
     """Measure every claim of ``spec`` from the records and write ``<out_dir>/FINDINGS.md`` and
-    ``manifest.json`` (atomically). Returns ``{"paths", "results", "missing", "total"}``."""
+    ``manifest.json`` (atomically); ``composed``: sweep -> its cells, where already composed (composing is the slow
+    part). Returns ``{"paths", "results", "missing", "total"}``."""
     tidy: dict[str, pd.DataFrame] = {}
     cells: dict[str, list[Cell]] = {}
     missing = 0
     for sweep in spec.sweeps:
-        tidy[sweep], cells[sweep], lacking = sweep_tidy(spec, sweep)
+        tidy[sweep], cells[sweep], lacking = sweep_tidy(spec, sweep, (composed or {}).get(sweep))
         missing += len(lacking)
     results = {claim.id: [measure(e, tidy[e.sweep], spec.seeds) for e in claim.effects] for claim in spec.claims}
     total = sum(len(c) for c in cells.values())
