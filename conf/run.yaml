@@ -16,6 +16,8 @@ defaults:
   - optional attention: bda
   - optional matcher: ml1m
   - optional heads: default
+  # traffic-element branch (DAB-DETR on the front camera + lane-TE topology): off | on (conf/te)
+  - te: "off"
   - output: all
   # the architecture preset over attention / matcher / heads / output: topomaskv3 (selects nothing) | topobda
   - arch: topomaskv3
@@ -55,7 +57,8 @@ hashing:
   # listed so that a key an arch option ever sets under `arch.` is hashed too
   # `scale` (conf/scale, +scale=cpu) keeps a scale's runs apart; absent keys are not hashed, so adding one to this
   # list changes no existing hash
-  train_keys: [data, split, range, sensor, bev, model, arch, attention, matcher, heads, trainer, seed, pipeline, scale]
+  # `te` is hashed only when te.enabled is true, so te=off leaves every lane-only hash as it was
+  train_keys: [data, split, range, sensor, bev, model, arch, attention, matcher, heads, te, trainer, seed, pipeline, scale]
   # pipeline builders that define what is trained (decoder / evaluator are eval-time)
   pipeline_keys: [fingerprint, prepare, datamodule, module]
   # trainer keys that change where/how fast a run executes, not what it learns

@@ -67,3 +67,19 @@ def test_the_default_fingerprint_follows_the_synthetic_world_version() -> None:
         other = compose_cell(["data.world_seed=1"]).cfg
     assert fingerprint(cfg) != fingerprint(other)
     assert config_hash(make_config("default", seed=0)) != config_hash(make_config("default", seed=1))
+
+
+def test_the_traffic_element_branch_off_leaves_the_lane_only_hash_unchanged() -> None:
+    """te=off hashes as a config without the `te` group at all (the lane-only config before the branch existed),
+    so every lane-only run keeps its hash and record; switching the branch on makes it another training."""
+    from omegaconf import OmegaConf, open_dict
+
+    with composer():
+        default = compose_cell([]).cfg
+        off = compose_cell(["te=off"]).cfg
+        on = compose_cell(["te.enabled=true"]).cfg
+    without = OmegaConf.create(OmegaConf.to_container(default))
+    with open_dict(without):
+        del without["te"]
+    assert train_hash(default) == train_hash(off) == train_hash(without)
+    assert train_hash(on) != train_hash(default)

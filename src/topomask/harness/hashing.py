@@ -3,6 +3,9 @@
 A training run is identified by the resolved values of its training-relevant keys only
 (``cfg.hashing.train_keys``, minus the execution-only keys in ``hashing.trainer_exclude`` /
 ``hashing.data_exclude``), plus the pipeline's data fingerprint (generator / GT versions).
+The traffic-element group ``te`` enters the hash only when ``te.enabled`` is true: with the branch off
+the model, data and losses are exactly the lane-only ones, so a lane-only run keeps the hash (and the
+record) it had before the branch existed.
 Decoding, topology mode, output types, loggers, launchers, paths and the sweep name are left out,
 so two tables that need the same training share one run, whatever order or file the overrides
 came from. An eval run is keyed by the training hash plus the
@@ -40,6 +43,8 @@ def training_view(cfg: DictConfig) -> dict[str, Any]:
     view: dict[str, Any] = {}
     for key in hashing["train_keys"]:
         if key not in full:
+            continue
+        if key == "te" and not (isinstance(full[key], dict) and full[key].get("enabled")):
             continue
         value = full[key]
         if key == "trainer" and isinstance(value, dict):
