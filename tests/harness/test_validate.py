@@ -88,6 +88,11 @@ def test_missing_optional_group_option_is_caught() -> None:
          r"split=farA: /splits/farA.json: cannot read data_dict JSON"),
         ("data=openlane_v2 data.root=/olv2 sensor=camera split=near data.split_dir=/splits",
          r"split=near: /splits/data_dict_subset_A_near.json: cannot read data_dict JSON"),
+        ("data=av2_logs data.root=/av2 te.enabled=true",
+         r"te=on on data=av2_logs: Argoverse 2 maps carry no traffic elements.*use te=off"),
+        ("data.representation=lane_divider te.enabled=true",
+         r"te=on with data.representation=lane_divider: OpenLane-V2 associates traffic elements with centerlines"),
+        ("te.enabled=true", None),
         ("data=openlane_v2 data.root=/olv2 sensor=camera",
          r"data.root=/olv2: no such folder; expected an OpenLane-V2 release: the devkit's collected pickles "
          r".*data_dict_subset_A_\{train,val\}.pkl .*<root>/\{train,val\}/<segment>/info/<timestamp>.json"),

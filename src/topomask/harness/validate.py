@@ -102,6 +102,7 @@ def validate(cfg: DictConfig, choices: Mapping[str, str | None]) -> None:
     _check_in("data.representation", cfg.data.get("representation"), REPRESENTATIONS)
     if cfg.data.get("source") == "openlane_v2":
         _check_openlane_v2_release(cfg)
+    _check_traffic_elements(cfg)
     if task == "prepare":
         return
     for output in cfg.output.types:
@@ -160,6 +161,25 @@ def _check_openlane_v2_release(cfg: DictConfig) -> None:
         detect_layout(cfg.data.root)
     except ReleaseLayoutError as err:
         raise ConfigError(str(err)) from None
+
+
+def _check_traffic_elements(cfg: DictConfig) -> None:
+    """``te=on`` needs data that has traffic elements: the synthetic world (which then places them) or the
+    OpenLane-V2 release (Subset A carries them); Argoverse 2 maps have none, so ``data=av2_logs`` is refused, and
+    so is a lane-divider representation (traffic elements are associated with centerlines only)."""
+    te = cfg.get("te")
+    if te is None or not te.get("enabled"):
+        return
+    source = cfg.data.get("source")
+    if source == "av2":
+        raise ConfigError(
+            f"te=on on data={cfg.data.get('name')}: Argoverse 2 maps carry no traffic elements, so its GT has none "
+            "to train or score the traffic-element branch on; use te=off, or data=openlane_v2 (Subset A ships "
+            "traffic-element GT) or data=synthetic (the embedded world places traffic lights and signs)")
+    if cfg.data.get("representation") != "centerline":
+        raise ConfigError(
+            f"te=on with data.representation={cfg.data.get('representation')}: OpenLane-V2 associates traffic "
+            "elements with centerlines only (topology_lcte); use data.representation=centerline or te=off")
 
 
 def _check_submission_meta(cfg: DictConfig) -> None:
