@@ -12,7 +12,8 @@ keyframe. Rules (see ``docs/ground-truth.md``):
 * ``topology_lclc[i, j] = 1`` iff piece i ends at the end of its chain inside the box, piece j starts at
   the start of its chain inside the box, and j's chain succeeds i's chain in the AV2 lane graph;
 * ``traffic_element`` is empty and ``topology_lcte`` has shape (L, 0): TE boxes are human-labelled in
-  OpenLane-V2 and cannot be derived from the map.
+  OpenLane-V2 and cannot be derived from the map; a synthetic world's side file (``topomask.gt.traffic``)
+  gives them where it exists, with ids after the dividers'.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from topomask.gt.dividers import DividerLine, build_dividers
 from topomask.gt.lanegraph import LaneChain, build_chains
 from topomask.gt.ranges import RangeBox
 from topomask.gt.resample import resample_polylines
+from topomask.gt.traffic import FrameElement, frame_traffic
 
 POINTS_PER_LINE = 201
 EVAL_POINT_INTERVAL = 20
@@ -81,14 +83,18 @@ class LogAnnotator:
         self._chain_lines = _PackedLines([c.points for c in self.chains])
         self._divider_lines = _PackedLines([d.points for d in self.dividers])
 
-    def annotate(self, city_SE3_ego: SE3) -> dict[str, Any]:
+    def annotate(self, city_SE3_ego: SE3, traffic: tuple[list[FrameElement], dict[int, frozenset[int]]] | None = None
+                 ) -> dict[str, Any]:
         """The ``annotation`` dict of one keyframe (pickle conventions: float32 points, int8 matrices).
+
+        ``traffic``: the keyframe's visible traffic elements and element id -> controlled lane-segment ids (a
+        side file's, ``topomask.gt.traffic``); None (logs without one) gives no traffic elements.
 
         Returns:
             ``{lane_centerline: [{id, points (201, 3), is_intersection_or_connector}], traffic_element: [],
             topology_lclc (L, L) int8, topology_lcte (L, 0) int8, lane_divider: [{id, points (201, 3),
             is_intersection_or_connector}]}``; centerline ids are 0..L-1 in list order, divider ids continue
-            after them so ids are unique within the frame.
+            after them and traffic-element ids after those, so ids are unique within the frame.
         """
         ego_SE3_city = city_SE3_ego.inverse()
         pieces, lane_points = _resampled(self._chain_lines.clip(ego_SE3_city, self.box))
@@ -111,10 +117,15 @@ class LogAnnotator:
              "is_intersection_or_connector": bool(self.dividers[k].in_intersection)}
             for n, (k, _) in enumerate(dividers)
         ]
+        elements: list[dict[str, Any]] = []
+        lcte = np.zeros((len(lanes), 0), dtype=np.int8)
+        if traffic is not None:
+            tails = [self.chains[k].lane_ids[-1] if p.ends_at_end else None for k, p in pieces]
+            elements, lcte = frame_traffic(traffic[0], traffic[1], tails, len(lanes) + len(divider_items))
         return {
             "lane_centerline": lanes,
-            "traffic_element": [],
+            "traffic_element": elements,
             "topology_lclc": topology,
-            "topology_lcte": np.zeros((len(lanes), 0), dtype=np.int8),
+            "topology_lcte": lcte,
             "lane_divider": divider_items,
         }

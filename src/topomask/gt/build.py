@@ -3,7 +3,9 @@
 Output layout under ``out``::
 
     manifest.json                          range, data root, options, per-log status, failures
-    logs/<log_id>/frames.pkl               the log's frames, 201 points per line (pickle conventions)
+    logs/<log_id>/frames.pkl               the log's frames, 201 points per line (pickle conventions); traffic
+                                           elements from the log's ``topomask_traffic_elements.json`` where it
+                                           has one (``topomask.gt.traffic``)
     logs/<log_id>/log.json                 city, segments, keyframe and trajectory positions (for splits)
     logs/<log_id>/DONE.json                written last: the log is complete for these options
     release/<split>/                       only with ``info_json=True``: the split as an OpenLane-V2 release in
@@ -55,6 +57,7 @@ from topomask.gt.splits import (
     split_near,
     split_original,
 )
+from topomask.gt.traffic import read_traffic_log
 from topomask.gt.zones import ZoneSet, read_zone_file
 from topomask.io import write_json_atomic, write_pickle_atomic
 
@@ -110,12 +113,14 @@ def process_log(job: LogJob, keyframe_dict: DataDict | None) -> LogSummary:
     lane_types = frozenset(job.lane_types) if job.lane_types is not None else None
     annotator = LogAnnotator(amap, get_range(job.range_name), lane_types)
     factory = FrameFactory(log, job.data_root, job.source, calibration)
+    traffic_log = read_traffic_log(job.log_dir)
     frames = []
     keyframe_xy = []
     for seg in segments:
         for ts in seg.timestamps_ns:
             pose = poses.at(ts)
-            frames.append(factory.frame(seg.segment_id, ts, pose, annotator.annotate(pose)))
+            traffic = None if traffic_log is None else (traffic_log.at(ts), traffic_log.controls)
+            frames.append(factory.frame(seg.segment_id, ts, pose, annotator.annotate(pose, traffic)))
             keyframe_xy.append(pose.translation[:2])
     traj_idx = poses.nearest_index(every_period(poses.timestamps_ns, TRAJECTORY_PERIOD_NS, TRAJECTORY_PERIOD_NS // 4))
     summary = LogSummary(log.log_id, log.city_name, segments, np.array(keyframe_xy).reshape(-1, 2),

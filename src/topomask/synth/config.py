@@ -16,6 +16,10 @@ from typing import Any
 #: Bump when the generator's output changes for the same config (invalidates caches).
 GENERATOR_VERSION = "4"
 
+#: Version of the traffic-element generator (`traffic.py`); enters the cache key only when
+#: ``WorldConfig.traffic_elements`` is on, so lane-only worlds keep their hash and bytes.
+TE_VERSION = "1"
+
 #: Three-letter city codes, in the style of AV2's PIT / MIA / ATX / PAO / WDC / DTW.
 CITY_CODES = ("AVN", "BRK", "CDR", "DLM", "EST", "FRN", "GLN", "HRB", "IVR", "JNP", "KLM", "LRS")
 
@@ -47,6 +51,8 @@ class WorldConfig:
 
     ``lane_width_scale`` multiplies every city's style lane width (1.0 keeps the styles'
     3.0-3.8 m); ``city_extent_m`` is the side of the square each city's street network covers.
+    ``traffic_elements`` adds traffic lights and road signs (`traffic.py`) and their per-keyframe
+    front-camera boxes (``<log>/topomask_traffic_elements.json``); off, the world is the lane-only one.
     """
 
     preset: str = "default"
@@ -65,9 +71,15 @@ class WorldConfig:
     workers: int = 2
     camera: CameraConfig = field(default_factory=CameraConfig)
     lidar: LidarConfig = field(default_factory=LidarConfig)
+    traffic_elements: bool = False
 
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        """The config as a dict; ``traffic_elements`` only when on, so a lane-only world's ``world.json``
+        and cache key are byte-identical to those of worlds generated before the field existed."""
+        d = dataclasses.asdict(self)
+        if not self.traffic_elements:
+            d.pop("traffic_elements")
+        return d
 
 
 PRESETS: dict[str, dict[str, Any]] = {
@@ -117,6 +129,7 @@ def validate(cfg: WorldConfig) -> WorldConfig:
         0.05 <= cfg.texture_resolution_m <= 0.25, "texture_resolution_m", "0.05..0.25 m", cfg.texture_resolution_m
     )
     _require(cfg.workers >= 1, "workers", ">= 1", cfg.workers)
+    _require(isinstance(cfg.traffic_elements, bool), "traffic_elements", "true or false", cfg.traffic_elements)
     short_side = round(1550 * cfg.camera.scale)
     _require(
         short_side >= MIN_IMAGE_SHORT_SIDE_PX and cfg.camera.scale <= 1.0,
@@ -153,8 +166,16 @@ def make_config(preset: str = "default", seed: int = 0, **overrides: Any) -> Wor
 
 
 def config_hash(cfg: WorldConfig) -> str:
-    """16-hex-digit cache key of ``cfg`` (worker count excluded: it does not change the output)."""
+    """16-hex-digit cache key of ``cfg`` (worker count excluded: it does not change the output).
+
+    With ``traffic_elements`` off the hashed document is the one of generator version 4 before traffic
+    elements existed (the field is left out by ``to_dict``), so lane-only worlds keep their hash; on, the
+    field and ``TE_VERSION`` enter it.
+    """
     d = cfg.to_dict()
     d.pop("workers")
-    blob = json.dumps({"generator": GENERATOR_VERSION, "config": d}, sort_keys=True).encode()
+    doc: dict[str, Any] = {"generator": GENERATOR_VERSION, "config": d}
+    if cfg.traffic_elements:
+        doc["traffic_elements_version"] = TE_VERSION
+    blob = json.dumps(doc, sort_keys=True).encode()
     return hashlib.sha256(blob).hexdigest()[:16]

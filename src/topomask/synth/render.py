@@ -67,6 +67,20 @@ def render_images(city: City, cams: list[Camera], ego_R: np.ndarray, ego_t: np.n
     return out
 
 
+def render_depth(city: City, cam: Camera, ego_R: np.ndarray, ego_t: np.ndarray, objects: np.ndarray,
+                 visit: Visit) -> np.ndarray:
+    """Depth (H, W) float32 of camera ``cam`` (metres along each pixel's ray, ``raycast.INF`` = sky), the same
+    ray casting as `render_images` (used for the traffic elements' occlusion test; draws no random numbers)."""
+    data, meta, frame, base = _tex_args(city)
+    objs = nearby_objects(objects, ego_t[:2], CAMERA_RANGE_M)
+    light = visit.light()
+    t = city.terrain
+    _, depth = render_camera(ego_R @ cam.R, ego_R @ cam.t + ego_t, cam.fx, cam.fy, cam.cx, cam.cy, cam.width,
+                             cam.height, t.waves, t.base_m, t.lipschitz, *city.height_grid, data, meta, frame, base,
+                             objs, light, CAMERA_RANGE_M)
+    return depth
+
+
 @lru_cache(maxsize=8)
 def _vignette(h: int, w: int) -> np.ndarray:
     """Lens fall-off (h, w, 1) float32: 12 % darker in the corners."""

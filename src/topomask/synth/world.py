@@ -40,9 +40,11 @@ from . import av2_writer
 from .city import City, build_city, city_group
 from .config import GENERATOR_VERSION, WorldConfig, config_hash
 from .geometry import arc_length, point_in_polygon
-from .render import render_images, render_lidar
+from .render import render_depth, render_images, render_lidar
 from .routes import Trajectory, drive, plan_route, route_path, traffic
 from .sensors import make_lidar, make_rig
+from .traffic import STREAM_TRAFFIC, TrafficElement, place_traffic_elements, traffic_objects
+from .traffic_boxes import FRONT_CAMERA, frame_elements, write_side_file
 from .visits import Visit, sample_visit
 
 BASE_TIMESTAMP_NS = 315_960_000_000_000_000
@@ -162,8 +164,18 @@ def _init_worker(cfg: WorldConfig) -> None:
     _CFG = cfg
 
 
+def city_traffic_elements(cfg: WorldConfig, city: City) -> list[TrafficElement]:
+    """The city's traffic lights and signs (`traffic.py`), from their own stream; only with ``traffic_elements``."""
+    rng = np.random.default_rng([cfg.seed, STREAM_TRAFFIC, city.index])
+    return place_traffic_elements(city.cmap, city.terrain, city.index, rng, cfg.camera.scale)
+
+
 def generate_log(cfg: WorldConfig, city: City, plan: LogPlan, logs_dir: Path) -> dict[str, Any]:
-    """Render and write one drive; returns its world.json metadata."""
+    """Render and write one drive; returns its world.json metadata.
+
+    With ``cfg.traffic_elements`` the city's lights and signs are rendered too (lamps lit by each keyframe's
+    colour state) and the visible ones are written per keyframe to the log's side file (`traffic_boxes.py`).
+    """
     rng = np.random.default_rng([cfg.seed, STREAM_LOG, plan.city, plan.index])
     log_dir = logs_dir / plan.log_id
     times, step = _pose_times(cfg)
@@ -182,13 +194,23 @@ def generate_log(cfg: WorldConfig, city: City, plan: LogPlan, logs_dir: Path) ->
     av2_writer.write_map(log_dir, plan.log_id, city.code, plan.map_number, city.cmap, ids)
     av2_writer.write_ground_height(log_dir, plan.log_id, city.code, city.terrain, route_xy, cfg.ground_height_margin_m)
     vehicles = traffic(city.graph, city.terrain, rng, route_xy[kf], times[kf], plan.visit.traffic, v_target)
+    elements = city_traffic_elements(cfg, city) if cfg.traffic_elements else []
+    front = next(c for c in cams if c.name == FRONT_CAMERA)
+    te_frames: dict[int, list[dict[str, Any]]] = {}
     for k, (pi, ts) in enumerate(zip(kf, kf_ts)):
         objects = np.concatenate([city.scenery, vehicles[k]])
+        if cfg.traffic_elements:
+            objects = np.concatenate([objects, traffic_objects(elements, int(ts))])
+            depth = render_depth(city, front, traj.rotation[pi], traj.translation[pi], objects, plan.visit)
+            te_frames[int(ts)] = frame_elements(elements, int(ts), front, traj.rotation[pi], traj.translation[pi],
+                                                depth)
         images = render_images(city, cams, traj.rotation[pi], traj.translation[pi], objects, plan.visit, rng)
         for name, img in images.items():
             av2_writer.write_image(log_dir, name, int(ts), img, cfg.camera.jpeg_quality)
         sweep = render_lidar(city, lidar, traj.rotation[pi], traj.translation[pi], objects, rng)
         av2_writer.write_lidar(log_dir, int(ts), sweep)
+    if cfg.traffic_elements:
+        write_side_file(log_dir, elements, front, te_frames)
     return {
         "city": city.code,
         "city_index": city.index,
