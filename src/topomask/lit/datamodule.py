@@ -29,6 +29,7 @@ from topomask.gt.formats import read_collection
 from topomask.model.bev import ImagePreprocess
 from topomask.model.bev.presets import RING_CAMERAS
 from topomask.model.targets import LaneTargets
+from topomask.model.te import TeImageTransform, TeTargets
 from topomask.raster import BevGrid, build_targets
 from topomask.raster.targets import FG_BAND_PX, MASK_THICKNESS_PX
 
@@ -263,13 +264,18 @@ class OpenLaneV2Dataset(Dataset):
         check_files: verify every referenced file exists on construction.
         mask_px, band_px: target mask thickness and offset / height band radius in pixels
             (:func:`topomask.raster.build_targets`; the paper's 4 and 4 at 0.5 m cells).
+        traffic_elements: also load the traffic-element branch's input and targets (``te.enabled``): the
+            sample gains ``te_image`` (the front camera whole, :class:`topomask.model.te.TeImageTransform` at the
+            pre-processing's scale; not augmented), ``te_size`` ``(width, height)`` of the original front image
+            in pixels and ``te_targets`` (:meth:`TeTargets.from_annotation`; a frame without traffic elements has
+            empty ones). Off, samples are exactly the lane-only ones.
     """
 
     def __init__(self, frames: Mapping[Hashable, Mapping[str, Any]], data_root: str | os.PathLike[str], grid: BevGrid,
                  preprocess: ImagePreprocess, cameras: Sequence[str] = RING_CAMERAS, use_lidar: bool = False,
                  representation: str = "centerline", augment: PhotometricAugment | None = None,
                  augment_seed: int = 0, check_files: bool = True, mask_px: int = MASK_THICKNESS_PX,
-                 band_px: float = FG_BAND_PX) -> None:
+                 band_px: float = FG_BAND_PX, traffic_elements: bool = False) -> None:
         if representation not in LINE_KEYS:
             raise ValueError(f"representation must be one of {sorted(LINE_KEYS)}, got {representation!r}")
         self.keys = sorted(frames)
@@ -279,6 +285,11 @@ class OpenLaneV2Dataset(Dataset):
         self.use_lidar, self.line_key = use_lidar, LINE_KEYS[representation]
         self.augment, self.augment_seed = augment, augment_seed
         self.mask_px, self.band_px = mask_px, band_px
+        self.te_transform = TeImageTransform(preprocess.scale) if traffic_elements else None
+        if traffic_elements and (preprocess.front_camera not in self.cameras or representation != "centerline"):
+            raise ValueError(f"traffic_elements=True needs the front camera {preprocess.front_camera!r} among the "
+                             f"cameras {list(self.cameras)} and representation='centerline' (lane-TE topology is "
+                             f"defined on centerlines), got representation={representation!r}")
         if check_files:
             for key in self.keys:
                 self._paths(key)
@@ -341,6 +352,9 @@ class OpenLaneV2Dataset(Dataset):
             cam_to_ego[:3, :3] = np.asarray(entry["extrinsic"]["rotation"], dtype=np.float64)
             cam_to_ego[:3, 3] = np.asarray(entry["extrinsic"]["translation"], dtype=np.float64).reshape(3)
             width, height = self.preprocess.content_size(cam, bgr.shape[1], bgr.shape[0])
+            if self.te_transform is not None and cam == self.preprocess.front_camera:
+                te_image = self.te_transform(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
+                te_size = (bgr.shape[1], bgr.shape[0])
             windows.append((height, width))
             images.append(image)
             intrinsics.append(K)
@@ -357,6 +371,11 @@ class OpenLaneV2Dataset(Dataset):
         }
         if lidar_path is not None:
             sample["lidar"] = torch.from_numpy(read_lidar_sweep(lidar_path))
+        if self.te_transform is not None:
+            sample["te_image"], sample["te_size"] = te_image, torch.tensor(te_size, dtype=torch.int64)
+            lanes = sample["targets"]
+            sample["te_targets"] = None if lanes is None else TeTargets.from_annotation(
+                frame["annotation"], len(lanes), te_size[0], te_size[1], str(key))
         return sample
 
 
@@ -364,8 +383,9 @@ def collate(samples: list[dict[str, Any]]) -> dict[str, Any]:
     """Batch samples: ``keys`` (list), ``images (B, N, 3, H, W)``, ``intrinsics (B, N, 3, 3)``,
     ``cam_to_ego (B, N, 4, 4)``, ``lidar`` (list of ``(P_b, 4)`` or ``None``), ``targets`` (list of
     LaneTargets; ``None`` for a frame without annotation, e.g. the public test split, which only the predict
-    loader reads)."""
-    return {
+    loader reads); with traffic elements also ``te_images (B, 3, H', W')``, ``te_sizes (B, 2)`` and ``te_targets``
+    (list of TeTargets or ``None``)."""
+    batch = {
         "keys": [s["key"] for s in samples],
         "images": torch.stack([s["images"] for s in samples]),
         "intrinsics": torch.stack([s["intrinsics"] for s in samples]),
@@ -373,6 +393,11 @@ def collate(samples: list[dict[str, Any]]) -> dict[str, Any]:
         "lidar": [s["lidar"] for s in samples] if "lidar" in samples[0] else None,
         "targets": [s["targets"] for s in samples],
     }
+    if "te_image" in samples[0]:
+        batch.update(te_images=torch.stack([s["te_image"] for s in samples]),
+                     te_sizes=torch.stack([s["te_size"] for s in samples]),
+                     te_targets=[s["te_targets"] for s in samples])
+    return batch
 
 
 def _load_frames(source: str | os.PathLike[str] | Mapping, what: str) -> Mapping:
@@ -400,6 +425,7 @@ class OpenLaneV2DataModule(pl.LightningDataModule):
             ``num_workers``; see :class:`EpochShuffleSampler`), and of the loaders' worker-seed generators.
             The training loader resumes mid-epoch at the batch the fit loop resumes at (:class:`ResumableDataLoader`).
         mask_px, band_px: target mask thickness and offset / height band radius in pixels.
+        traffic_elements: load the TE branch's inputs and targets (see :class:`OpenLaneV2Dataset`).
     """
 
     def __init__(self, train_frames: str | os.PathLike[str] | Mapping, val_frames: str | os.PathLike[str] | Mapping,
@@ -407,11 +433,12 @@ class OpenLaneV2DataModule(pl.LightningDataModule):
                  cameras: Sequence[str] = RING_CAMERAS, use_lidar: bool = False, representation: str = "centerline",
                  batch_size: int = 8, num_workers: int = 0, pin_memory: bool = False,
                  augment: PhotometricAugment | None = None, seed: int = 0, mask_px: int = MASK_THICKNESS_PX,
-                 band_px: float = FG_BAND_PX) -> None:
+                 band_px: float = FG_BAND_PX, traffic_elements: bool = False) -> None:
         super().__init__()
         self.sources = {"train": train_frames, "val": val_frames}
         self.kwargs = dict(data_root=data_root, grid=grid, preprocess=preprocess, cameras=cameras,
-                           use_lidar=use_lidar, representation=representation, mask_px=mask_px, band_px=band_px)
+                           use_lidar=use_lidar, representation=representation, mask_px=mask_px, band_px=band_px,
+                           traffic_elements=traffic_elements)
         self.batch_size, self.num_workers, self.pin_memory = batch_size, num_workers, pin_memory
         self.augment, self.seed = augment, seed
         self.datasets: dict[str, OpenLaneV2Dataset] = {}

@@ -10,7 +10,9 @@ Config groups read here (``conf/``):
   the class and mask heads are always built: every matcher costs the predicted masks (Mask2Former's matcher,
   and TopoBDA's instance-mask auxiliary with ML1M), so a Bezier-only model keeps the mask head for training
   and leaves it out of its outputs instead (``arch=topobda`` sets ``output=bezier``; TopoBDA);
-* ``bev`` / ``sensor`` (the BEV encoder's groups): ``bev.preset`` and ``sensor.use_lidar``.
+* ``bev`` / ``sensor`` (the BEV encoder's groups): ``bev.preset`` and ``sensor.use_lidar``;
+* ``te`` (``off`` | ``on``, optional): the traffic-element branch when ``te.enabled`` (:func:`te_branch_from_config`);
+  absent or off, nothing of it is built.
 
 Invalid combinations (BDA or ML1M without the Bezier head) raise ``ValueError`` naming the keys.
 """
@@ -26,6 +28,11 @@ from topomask.lit.module import TopoMaskModule
 from topomask.lit.optim import OptimSettings
 from topomask.model.criterion import LossWeights, SetCriterion
 from topomask.model.matcher import build_matcher
+from topomask.model.te import TeBranch, TeLossWeights
+from topomask.model.te.backbone import TeBackbone
+from topomask.model.te.criterion import TeCriterion, TeMatcher
+from topomask.model.te.detector import TeDetector
+from topomask.model.te.dn import DnSettings
 from topomask.model.topomaskv3 import TopoMaskV3, resolve_bezier_head
 
 
@@ -104,6 +111,26 @@ def bev_encoder_from_config(cfg: Mapping) -> nn.Module:
     return build_encoder(bev["preset"], use_lidar=bool(sensor.get("use_lidar", False)), **bev.get("overrides", {}))
 
 
+def te_branch_from_config(te: Mapping, lane_dim: int) -> TeBranch:
+    """The traffic-element branch of ``te`` (``conf/te/on.yaml``): ``sizes[size]`` (backbone, widths, layers,
+    queries, topology projection), ``dn``, ``matcher`` costs, ``loss.weights`` and ``backbone_lr_mult``.
+
+    Raises:
+        ValueError: ``te.size`` is not one of ``te.sizes``.
+    """
+    te = _plain(te)
+    sizes = te.get("sizes", {})
+    if te.get("size") not in sizes:
+        raise ValueError(f"te.size={te.get('size')!r} is not one of te.sizes: {sorted(sizes)}")
+    size = dict(sizes[te["size"]])
+    backbone = dict(size.pop("backbone"))
+    topology_dim = int(size.pop("topology_dim"))
+    detector = TeDetector(TeBackbone(backbone["depth"], backbone.get("weights"), backbone.get("channels") or ()),
+                          dn=DnSettings(**te.get("dn", {})), **{k: int(v) for k, v in size.items()})
+    criterion = TeCriterion(TeMatcher(**te.get("matcher", {})), TeLossWeights(**te.get("loss", {}).get("weights", {})))
+    return TeBranch(detector, lane_dim, topology_dim, criterion, float(te.get("backbone_lr_mult", 0.1)))
+
+
 def module_from_config(cfg: Mapping, bev_encoder: nn.Module | None = None, val_scorer: Any = None) -> TopoMaskModule:
     """The LightningModule of ``cfg``; ``bev_encoder`` defaults to the one ``cfg.bev`` / ``cfg.sensor`` describe."""
     heads = _plain(cfg["heads"])
@@ -115,5 +142,10 @@ def module_from_config(cfg: Mapping, bev_encoder: nn.Module | None = None, val_s
     optim = model.get("optim", {})
     if "betas" in optim:
         optim["betas"] = tuple(optim["betas"])
+    te_cfg = _plain(cfg.get("te"))
+    te = None
+    if te_cfg.get("enabled"):
+        te = te_branch_from_config(te_cfg, decoder.decoder.query_feat.embedding_dim)
     return TopoMaskModule(encoder, decoder, criterion, OptimSettings(**optim),
-                          predict_top_k=model.get("predict_top_k"), val_scorer=val_scorer)
+                          predict_top_k=model.get("predict_top_k"), val_scorer=val_scorer, te=te,
+                          te_top_k=te_cfg.get("predict_top_k"))

@@ -90,17 +90,29 @@ def parameter_groups(encoder: nn.Module, decoder: nn.Module, settings: OptimSett
     return [g for g in groups if g["params"]]
 
 
+def te_parameter_groups(te: nn.Module, lr: float) -> list[dict]:
+    """The traffic-element branch's groups: ``te_backbone`` (``te.detector.backbone``, its own ResNet, at
+    ``lr * te.backbone_lr_mult``, as the lane branch's PV backbone) and ``te`` (the rest of the branch, at ``lr``)."""
+    backbone = _trainable(te.detector.backbone)
+    taken = {id(p) for p in backbone}
+    groups = [{"name": "te_backbone", "params": backbone, "lr": lr * float(te.backbone_lr_mult)},
+              {"name": "te", "params": [p for p in _trainable(te) if id(p) not in taken], "lr": lr}]
+    return [g for g in groups if g["params"]]
+
+
 def build_optimizer(encoder: nn.Module, decoder: nn.Module, settings: OptimSettings,
-                    fused: bool = True) -> torch.optim.AdamW:
+                    fused: bool = True, extra_groups: list[dict] | None = None) -> torch.optim.AdamW:
     """AdamW over :func:`parameter_groups` (the PV and BEV backbones at ``lr * encoder_lr_mult``, the rest at ``lr``).
 
     ``fused``: PyTorch's fused kernel (CPU and CUDA), the same update as the per-parameter loop up to float
     rounding and on CPU about 5x cheaper (that loop was the largest non-convolution part of a tiny step,
     ``docs/model.md``); otherwise the multi-tensor (``foreach``) loop. A fused AdamW unscales fp16 gradients
     itself, so it must not be used with a gradient scaler whose gradients are clipped before the step
-    (``TopoMaskModule`` picks it for fp32 and bf16 only)."""
+    (``TopoMaskModule`` picks it for fp32 and bf16 only). ``extra_groups`` (the TE branch's,
+    :func:`te_parameter_groups`) follow the lane model's groups."""
     kind = {"fused": True} if fused else {"foreach": True}
-    return torch.optim.AdamW(parameter_groups(encoder, decoder, settings), lr=settings.lr,
+    groups = parameter_groups(encoder, decoder, settings) + list(extra_groups or [])
+    return torch.optim.AdamW(groups, lr=settings.lr,
                              weight_decay=settings.weight_decay, betas=settings.betas, **kind)
 
 

@@ -8,8 +8,14 @@
 
 Each query above ``min_score`` becomes one lane with its class confidence; a mask-path query whose
 mask is empty at ``tau`` is dropped (fusion keeps its Bezier path, as ``fuse`` does). The lane-lane
-scores are the topology head's sigmoid probabilities between the kept queries. No traffic elements
-are predicted (TopoMaskV3's centerline branch).
+scores are the topology head's sigmoid probabilities between the kept queries.
+
+Traffic elements come from the TE branch when the raw outputs carry them (``te_boxes``, ``te.enabled``): every
+kept TE query (``te_top_k``) becomes one element with its confidence (max attribute probability), ``attribute``
+its argmax, ``category`` from the attribute (1 traffic light for 0..3, 2 road sign), ``points`` in the original
+front image's pixels (:func:`topomask.model.te.boxes_to_pixels`); ``topology_lcte`` holds the lane-TE head's
+probabilities, rows the kept lanes, columns the elements. Without them (lane-only) ``traffic_element`` is empty
+and ``topology_lcte`` is ``(lanes, 0)``.
 """
 
 from __future__ import annotations
@@ -19,6 +25,8 @@ from typing import Any
 
 import numpy as np
 
+from topomask.model.te import boxes_to_pixels
+from topomask.model.te.targets import category_of
 from topomask.raster import BevGrid, DecodeOptions, bezier_sample, decode_with_options, denormalize_bezier, fuse
 
 OUTPUT_TYPES = ("bezier", "mask", "fusion")
@@ -75,13 +83,29 @@ def frame_predictions(raw: Mapping[str, np.ndarray], grid: BevGrid, output_type:
         points, selected = fuse(mask_points, bezier_points, mask_valid), keep
     index = np.flatnonzero(selected)
     topology = np.asarray(raw["topology"], dtype=np.float64)[np.ix_(index, index)]
+    elements: list[dict[str, Any]] = []
+    lcte = np.zeros((len(index), 0), dtype=np.float64)
+    if "te_boxes" in raw:
+        elements = traffic_elements(raw, first_id=len(scores))
+        lcte = np.clip(np.asarray(raw["lcte"], dtype=np.float64)[index], 0.0, 1.0)
     return {
         "lane_centerline": [{"id": int(i), "points": points[i].astype(np.float32), "confidence": float(scores[i])}
                             for i in index],
-        "traffic_element": [],
+        "traffic_element": elements,
         "topology_lclc": np.clip(topology, 0.0, 1.0),
-        "topology_lcte": np.zeros((len(index), 0), dtype=np.float64),
+        "topology_lcte": lcte,
     }
+
+
+def traffic_elements(raw: Mapping[str, np.ndarray], first_id: int) -> list[dict[str, Any]]:
+    """The OpenLane-V2 ``traffic_element`` list of one frame's raw TE outputs, in their order, with ids
+    ``first_id, first_id + 1, ...`` (after the lane queries' ids: a frame's ids are unique across both)."""
+    width, height = (int(v) for v in np.asarray(raw["te_image_size"]).reshape(2))
+    boxes = boxes_to_pixels(np.asarray(raw["te_boxes"], dtype=np.float64), width, height)
+    scores = np.asarray(raw["te_scores"], dtype=np.float64)
+    labels = np.asarray(raw["te_labels"], dtype=np.int64)
+    return [{"id": first_id + k, "category": category_of(int(labels[k])), "attribute": int(labels[k]),
+             "points": boxes[k].astype(np.float32), "confidence": float(scores[k])} for k in range(len(scores))]
 
 
 def submission(raw: Mapping[Hashable, Mapping[str, np.ndarray]], grid: BevGrid, output_type: str,

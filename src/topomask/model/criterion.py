@@ -202,8 +202,10 @@ class SetCriterion(nn.Module):
                               for t, (src, tgt) in zip(targets, indices)])
         return self.weights.topology * sigmoid_focal_loss(pred_topology.float(), target).mean()
 
-    def forward(self, outputs: dict, targets: list[LaneTargets]) -> dict[str, Tensor]:
-        """All weighted loss terms plus their sum under ``"loss"``.
+    def losses_and_indices(self, outputs: dict, targets: list[LaneTargets]
+                           ) -> tuple[dict[str, Tensor], list[list[tuple[Tensor, Tensor]]]]:
+        """All weighted loss terms plus their sum under ``"loss"``, and the matching of every prediction (final
+        first, then ``aux_outputs`` in order; per image ``(query_idx, lane_idx)``), which the lane-TE loss reuses.
 
         Args:
             outputs: :class:`topomask.model.topomaskv3.TopoMaskV3` output dict.
@@ -211,9 +213,16 @@ class SetCriterion(nn.Module):
         """
         num_lanes = self._num_lanes(targets, outputs["pred_logits"].device)
         indices = self.matcher(outputs, targets)
+        matchings = [indices]
         losses = self._single(outputs, targets, indices, num_lanes)
         for i, aux in enumerate(outputs.get("aux_outputs", [])):
             aux_indices = self.matcher(aux, targets)
+            matchings.append(aux_indices)
             losses.update({f"{k}_{i}": v for k, v in self._single(aux, targets, aux_indices, num_lanes).items()})
         losses["loss"] = torch.stack(list(losses.values())).sum()
-        return losses
+        return losses, matchings
+
+    def forward(self, outputs: dict, targets: list[LaneTargets]) -> dict[str, Tensor]:
+        """All weighted loss terms plus their sum under ``"loss"`` (:meth:`losses_and_indices` without the
+        matchings)."""
+        return self.losses_and_indices(outputs, targets)[0]

@@ -69,7 +69,9 @@ class TopoMaskV3(nn.Module):
             ``pred_logits (B, Q, 5)``, ``pred_masks (B, Q, H, W)`` (logits), ``pred_offsets (B, Q, 2, H, W)``
             (pixels), ``pred_heights (B, Q, H, W)`` (normalised), ``pred_beziers (B, Q, 4, 3)``
             (normalised) for the heads switched on, ``pred_topology (B, Q, Q)`` (logits) and
-            ``aux_outputs``: the earlier layers' prediction dicts, each with its own ``pred_topology``.
+            ``aux_outputs``: the earlier layers' prediction dicts, each with its own ``pred_topology``; every
+            prediction also carries ``lane_queries (B, Q, C)``, the normalised queries it was predicted from (input
+            of the lane-TE topology head of ``topomask.model.te``; no parameters, no computation added).
 
         The one topology head scores every prediction's queries, as TopoNet scores every decoder layer's
         (there with one cloned head per layer; here shared, as Mask2Former shares the other heads).
@@ -78,4 +80,5 @@ class TopoMaskV3(nn.Module):
         predictions, queries = self.decoder(mask_features, levels)
         for prediction, layer_queries in zip(predictions, queries):
             prediction["pred_topology"] = self.topology(layer_queries)
+            prediction["lane_queries"] = layer_queries
         return stack_predictions(predictions)

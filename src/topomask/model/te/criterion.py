@@ -10,7 +10,7 @@ L_t, after DAB-DETR (IDEA-Research/DAB-DETR ``models/DAB_DETR/DABDETR.py`` ``Set
 * ``loss_te_cls``: sigmoid focal loss over the 13 attributes of every query (one-hot target at the matched
   queries, zeros elsewhere), summed and divided by the number of GT boxes (DAB-DETR ``loss_labels``), weight 1
   (DAB-DETR ``cls_loss_coef 1`` with focal loss);
-* ``loss_te_l1``: L1 of the matched boxes / number of GT boxes, weight 5 (``bbox_loss_coef 5``);
+* ``loss_te_bbox``: L1 of the matched boxes / number of GT boxes, weight 5 (``bbox_loss_coef 5``);
 * ``loss_te_giou``: ``1 - GIoU`` of the matched boxes / number of GT boxes, weight 2 (``giou_loss_coef 2``);
 * with DN queries (DN-DETR ``compute_dn_loss``): the same three terms on every layer's DN queries against the
   boxes they were noised from (no matching), divided by the number of DN boxes, as ``loss_te_dn_*``.
@@ -118,7 +118,7 @@ class TeCriterion(nn.Module):
             tgt_boxes.append(target.boxes.to(device)[tgt])
         cls = sigmoid_focal_loss(logits, onehot, FOCAL_ALPHA, FOCAL_GAMMA).sum() / count
         l1, giou = _box_terms(torch.cat(pred_boxes), torch.cat(tgt_boxes), count, self.weights)
-        return {"loss_te_cls": self.weights.cls * cls, "loss_te_l1": l1, "loss_te_giou": giou}
+        return {"loss_te_cls": self.weights.cls * cls, "loss_te_bbox": l1, "loss_te_giou": giou}
 
     def _denoising(self, dn: dict) -> dict[str, Tensor]:
         valid = dn["valid"]
@@ -128,7 +128,8 @@ class TeCriterion(nn.Module):
         onehot[valid] = nn.functional.one_hot(dn["target_labels"][valid], logits.shape[-1]).float()
         focal = sigmoid_focal_loss(logits, onehot, FOCAL_ALPHA, FOCAL_GAMMA) * valid[..., None]
         l1, giou = _box_terms(boxes[valid], dn["target_boxes"][valid].float(), count, self.weights)
-        return {"loss_te_dn_cls": self.weights.cls * focal.sum() / count, "loss_te_dn_l1": l1, "loss_te_dn_giou": giou}
+        return {"loss_te_dn_cls": self.weights.cls * focal.sum() / count, "loss_te_dn_bbox": l1,
+                "loss_te_dn_giou": giou}
 
     @staticmethod
     def lcte_targets(num_lane_queries: int, num_te_queries: int, lcte: Tensor, lane_match: tuple[Tensor, Tensor],
