@@ -17,7 +17,8 @@ Side file ``<log>/topomask_traffic_elements.json`` (see ``docs/traffic-elements.
 
     {"format": "topomask-traffic-elements", "version": 1, "camera": "ring_front_center",
      "image_size": [W, H], "max_range_m": 80.0,
-     "elements": [{"id", "category", "junction", "controls": [AV2 lane-segment ids]}],
+     "elements": [{"id", "category", "junction", "position_m": [x, y, z] (face centre, city frame),
+                   "controls": [AV2 lane-segment ids]}],
      "frames": {"<timestamp_ns>": [{"id", "category", "attribute", "points": [[x1, y1], [x2, y2]]}]}}
 """
 
@@ -135,6 +136,7 @@ def write_side_file(log_dir: Path, elements: list[TrafficElement], cam: Camera,
         "image_size": [cam.width, cam.height],
         "max_range_m": MAX_RANGE_M,
         "elements": [{"id": te.id, "category": te.category, "junction": te.junction,
+                      "position_m": [round(float(x), 3) for x in _corners(te.face).mean(axis=0)],
                       "controls": [int(x) for x in te.controls]} for te in elements if te.id in seen],
         "frames": {str(ts): entries for ts, entries in sorted(frames.items())},
     }
