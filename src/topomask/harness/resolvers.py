@@ -64,6 +64,16 @@ def cpu_precision(flags: frozenset[str] | None = None) -> str:
     return "bf16-mixed" if flags & CPU_BF16_FLAGS else "32-true"
 
 
+SOURCES_WITH_TRAFFIC_ELEMENTS: Final[frozenset[str]] = frozenset({"openlane_v2"})
+"""``data.source`` values whose GT ships traffic elements by itself (OpenLane-V2 Subset A). Argoverse 2 logs have
+none; the synthetic world places them only when asked (``te=on``)."""
+
+
+def ships_traffic_elements(source: str) -> bool:
+    """Whether data of ``source`` carries traffic-element GT without being asked: ``te=auto``'s switch."""
+    return source in SOURCES_WITH_TRAFFIC_ELEMENTS
+
+
 def register_resolvers() -> None:
     """Register the ``topomask_*`` resolvers (idempotent)."""
     resolvers = {
@@ -71,6 +81,7 @@ def register_resolvers() -> None:
         "topomask_cwd": lambda: os.getcwd(),
         "topomask_dirname": _dirname,
         "topomask_cpu_precision": lambda: cpu_precision(),
+        "topomask_ships_traffic_elements": ships_traffic_elements,
     }
     for name, fn in resolvers.items():
         if not OmegaConf.has_resolver(name):

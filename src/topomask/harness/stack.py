@@ -41,7 +41,7 @@ def _dataset_cached(key: str, spec_json: str) -> dict[str, Any]:
     if spec["source"] == "synth":
         from topomask.synth import config_hash, generate_world, make_config
 
-        world_cfg = make_config(spec["preset"], seed=spec["world_seed"])
+        world_cfg = make_config(spec["preset"], seed=spec["world_seed"], **spec.get("world", {}))
         root = Path(spec["root"]) if spec["root"] else Path(spec["cache_dir"]) / "synth" / config_hash(world_cfg)
         logs = str(generate_world(world_cfg, out=root, progress=True))
     out = Path(spec["cache_dir"]) / "gt" / digest({"logs": logs, "zones": spec.get("zones")}) / spec["range"]
@@ -133,6 +133,25 @@ def split_file(cfg: DictConfig) -> str | None:
     return split_file_for(str(cfg.split.name), cfg.split.get("release_file"), cfg.data.get("split_dir"))
 
 
+def te_enabled(cfg: DictConfig) -> bool:
+    """Whether ``cfg`` trains the traffic-element branch (``te.enabled``; ``te=auto`` resolves it from the data)."""
+    te = cfg.get("te")
+    return bool(te is not None and te.get("enabled"))
+
+
+def _world_overrides(cfg: DictConfig) -> dict[str, Any]:
+    """The synthetic world's config beyond preset and seed: traffic elements exactly when the branch is on (a
+    lane-only run reads the lane-only world, byte for byte the one it read before traffic elements existed)."""
+    return {"traffic_elements": True} if te_enabled(cfg) else {}
+
+
+def world_config(cfg: DictConfig) -> Any:
+    """The :class:`topomask.synth.WorldConfig` of ``cfg``'s synthetic data (``data.preset``, ``data.world_seed``)."""
+    from topomask.synth import make_config
+
+    return make_config(cfg.data.preset, seed=int(cfg.data.world_seed), **_world_overrides(cfg))
+
+
 def dataset(cfg: DictConfig) -> dict[str, Any]:
     """Build or reuse the OpenLane-V2 collections of ``cfg``: train / val pickle paths, data root, stats."""
     data = cfg.data
@@ -144,6 +163,8 @@ def dataset(cfg: DictConfig) -> dict[str, Any]:
         "cache_dir": data.cache_dir, "range": cfg.range.name, "split": cfg.split.name,
         "zones": data.get("zones"), "release_file": cfg.split.get("release_file"),
     }
+    if data.source == "synth" and _world_overrides(cfg):
+        spec["world"] = _world_overrides(cfg)
     spec_json = json.dumps(spec, sort_keys=True)
     return _dataset_cached(digest(spec), spec_json)
 
@@ -159,9 +180,9 @@ def fingerprint(cfg: DictConfig) -> str:
 
     view: dict[str, Any] = {"gt_version": GT_VERSION, "world": None}
     if cfg.data.source == "synth":
-        from topomask.synth import config_hash, make_config
+        from topomask.synth import config_hash
 
-        view["world"] = config_hash(make_config(cfg.data.preset, seed=int(cfg.data.world_seed)))
+        view["world"] = config_hash(world_config(cfg))
     elif cfg.data.source in ("openlane_v2", "av2"):
         from topomask.harness.data_identity import release_identity
 
@@ -310,6 +331,7 @@ def datamodule(cfg: DictConfig, predict: tuple[Mapping[Any, Any], str] | None = 
         representation=cfg.data.representation, batch_size=global_batch, augment=augment,
         num_workers=int(cfg.data.num_workers), pin_memory=bool(cfg.data.pin_memory), seed=int(cfg.seed),
         mask_px=int(targets.get("mask_px", MASK_THICKNESS_PX)), band_px=float(targets.get("band_px", FG_BAND_PX)),
+        traffic_elements=te_enabled(cfg),
     )
 
 
