@@ -16,10 +16,10 @@ import pytest
 
 from tests.devkit import devkit_check, devkit_score
 from tests.gt.test_gt_devkit import gt_as_submission
-from topomask.av2 import SensorLog
+from topomask.av2 import Av2FormatError, SensorLog
 from topomask.gt import build_dataset, read_collection
-from topomask.gt.formats import write_collection
-from topomask.gt.traffic import SIDE_FILE
+from topomask.gt.formats import validate_frame, write_collection
+from topomask.gt.traffic import SIDE_FILE, FrameElement, frame_traffic, read_traffic_log
 from topomask.metrics import evaluate, write_submission
 from topomask.synth import generate_world, make_config
 
@@ -59,6 +59,7 @@ def test_frames_carry_the_side_files_elements_with_unique_ids_and_lcte_shapes(te
     for log_id, log_frames in frames.items():
         side = json.loads((te_world / "logs" / log_id / SIDE_FILE).read_text())
         for f in log_frames:
+            validate_frame((log_id, f["timestamp"]), f, points_per_line=201)
             ann = f["annotation"]
             tes, lanes = ann["traffic_element"], ann["lane_centerline"]
             want = side["frames"][str(f["timestamp"])]
@@ -181,3 +182,34 @@ def test_the_devkit_and_our_evaluator_score_the_te_gt_as_predictions_at_one(te_g
     for scores in (theirs, ours):
         assert scores["DET_t"] == pytest.approx(1.0) and scores["TOP_lt"] == pytest.approx(1.0), scores
         assert scores["DET_l"] == pytest.approx(1.0) and scores["TOP_ll"] == pytest.approx(1.0), scores
+
+
+def test_a_malformed_side_file_fails_naming_the_file_and_field(tmp_path: Path) -> None:
+    log_dir = tmp_path / "log-1"
+    log_dir.mkdir()
+    assert read_traffic_log(log_dir) is None
+    good = {"format": "topomask-traffic-elements", "version": 1,
+            "elements": [{"id": 7, "category": 2, "controls": [11, 12]}],
+            "frames": {"100": [{"id": 7, "category": 2, "attribute": 5, "points": [[1.0, 2.0], [3.0, 5.0]]}]}}
+    (log_dir / SIDE_FILE).write_text(json.dumps(good))
+    log = read_traffic_log(log_dir)
+    assert log.controls == {7: frozenset({11, 12})} and log.at(100)[0].attribute == 5 and log.at(200) == []
+    bad_points = json.loads(json.dumps(good))
+    bad_points["frames"]["100"][0]["points"] = [[3.0, 2.0], [1.0, 5.0]]
+    (log_dir / SIDE_FILE).write_text(json.dumps(bad_points))
+    with pytest.raises(Av2FormatError, match=r"topomask_traffic_elements.json: frames\[100\]\[0\].points"):
+        read_traffic_log(log_dir)
+    bad_id = json.loads(json.dumps(good))
+    bad_id["frames"]["100"][0]["id"] = 8
+    (log_dir / SIDE_FILE).write_text(json.dumps(bad_id))
+    with pytest.raises(Av2FormatError, match=r"frames\[100\]\[0\].id: 8 is not in elements"):
+        read_traffic_log(log_dir)
+
+
+def test_lcte_links_only_pieces_that_reach_a_controlled_chain_end() -> None:
+    elements = [FrameElement(7, 1, 2, np.array([[0, 0], [2, 3]], np.float32)),
+                FrameElement(9, 2, 5, np.array([[4, 4], [6, 8]], np.float32))]
+    controls = {7: frozenset({11, 12}), 9: frozenset({12})}
+    items, lcte = frame_traffic(elements, controls, [11, None, 12, 13], first_id=10)
+    assert [it["id"] for it in items] == [10, 11]
+    np.testing.assert_array_equal(lcte, [[1, 0], [0, 0], [1, 1], [0, 0]])
