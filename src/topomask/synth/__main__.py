@@ -1,4 +1,4 @@
-"""``python -m topomask.synth --preset {tiny,default} [--out DIR] [--seed S] [--workers N]``."""
+"""``python -m topomask.synth --preset {tiny,default} [--out DIR] [--seed S] [--workers N] [--traffic-elements]``."""
 
 from __future__ import annotations
 
@@ -16,9 +16,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default=None, help="world root (default: $TOPOMASK_CACHE/synth/<hash> or ~/.cache/...)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--traffic-elements", action="store_true",
+                    help="add traffic lights and road signs and their front-camera boxes (docs/traffic-elements.md)")
     args = ap.parse_args(argv)
     try:
-        cfg = make_config(args.preset, seed=args.seed, workers=args.workers)
+        cfg = make_config(args.preset, seed=args.seed, workers=args.workers, traffic_elements=args.traffic_elements)
         t0 = time.perf_counter()
         root = generate_world(cfg, args.out)
     except ValueError as exc:

@@ -10,8 +10,9 @@ projected by the log's ``ring_front_center`` pinhole (the image as written: pixe
 * less than ``MIN_IN_IMAGE_FRACTION`` of the projected box lies inside the image, or the clipped box is
   narrower or lower than ``MIN_BOX_PX`` pixels;
 * fewer than ``MIN_VISIBLE_FRACTION`` of the pixels whose centre ray meets its housing / lamp (or panel)
-  see it first: the scene's depth (``render.render_depth``, the same ray casting as the images, every
-  object included) must not be nearer than the element's own hit by more than ``OCCLUSION_TOL_M``.
+  see it first (every pixel of the box, or a regular grid of about ``MAX_OCCLUSION_SAMPLES`` of them): the
+  scene's depth (``render.render_depth``, the same ray casting as the images, every object included) must
+  not be nearer than the element's own hit by more than ``OCCLUSION_TOL_M``.
 
 Side file ``<log>/topomask_traffic_elements.json`` (see ``docs/traffic-elements.md``)::
 
@@ -44,6 +45,8 @@ MIN_BOX_PX = 2.0
 MIN_IN_IMAGE_FRACTION = 0.5
 MIN_VISIBLE_FRACTION = 0.5
 OCCLUSION_TOL_M = 0.05
+MAX_OCCLUSION_SAMPLES = 400
+"""Pixels tested per element at most (a regular stride over the box at high resolutions)."""
 
 
 def _corners(row: np.ndarray) -> np.ndarray:
@@ -96,8 +99,10 @@ def element_box(te: TrafficElement, timestamp_ns: int, cam: Camera, R: np.ndarra
         return None
     parts = _parts(te, timestamp_ns)
     hits = visible = 0
-    for row in range(int(np.floor(cy1)), int(np.ceil(cy2))):
-        for col in range(int(np.floor(cx1)), int(np.ceil(cx2))):
+    rows, cols = range(int(np.floor(cy1)), int(np.ceil(cy2))), range(int(np.floor(cx1)), int(np.ceil(cx2)))
+    stride = max(1, int(np.ceil(np.sqrt(len(rows) * len(cols) / MAX_OCCLUSION_SAMPLES))))
+    for row in rows[::stride]:
+        for col in cols[::stride]:
             d = R @ np.array([(col + 0.5 - cam.cx) / cam.fx, (row + 0.5 - cam.cy) / cam.fy, 1.0])
             d /= np.linalg.norm(d)
             ts = [ray_box(p, origin[0], origin[1], origin[2], d[0], d[1], d[2])[0] for p in parts]
