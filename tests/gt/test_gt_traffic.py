@@ -14,7 +14,7 @@ import cv2
 import numpy as np
 import pytest
 
-from tests.devkit import devkit_check, devkit_score
+from tests.devkit import devkit_check, devkit_collect, devkit_score
 from tests.gt.test_gt_devkit import gt_as_submission
 from topomask.av2 import Av2FormatError, SensorLog
 from topomask.gt import build_dataset, read_collection
@@ -213,3 +213,31 @@ def test_lcte_links_only_pieces_that_reach_a_controlled_chain_end() -> None:
     items, lcte = frame_traffic(elements, controls, [11, None, 12, 13], first_id=10)
     assert [it["id"] for it in items] == [10, 11]
     np.testing.assert_array_equal(lcte, [[1, 0], [0, 0], [1, 1], [0, 0]])
+
+
+def test_the_devkit_collects_our_te_release_as_we_do(te_world: Path, tmp_path: Path) -> None:
+    """Our frames written as an official-layout release (info JSONs) and collected by the devkit's own collect
+    keep their traffic elements and topology_lcte."""
+    result = build_dataset(te_world, tmp_path / "gt", "r50", workers=1, progress=False, info_json=True)
+    ours = {k: f for path in result.collections.values() for k, f in read_collection(path).items()
+            if f["annotation"]["topology_lcte"].sum() > 0}
+    keys = list(ours)[:3]
+    root, data_dict = tmp_path / "release", {"train": {}}
+    for part, segment, timestamp in keys:
+        src = result.out_dir / "release" / "original" / part / segment / "info" / f"{timestamp}.json"
+        dst = root / "train" / segment / "info" / f"{timestamp}.json"
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(src, dst)
+        data_dict["train"].setdefault(segment, []).append(f"{timestamp}.json")
+    (root / "data_dict_subset_A.json").write_text(json.dumps(data_dict))
+    theirs = read_collection(devkit_collect(root, root / "data_dict_subset_A.json", tmp_path / "out")["train"])
+    assert len(theirs) == len(keys) == 3
+    for part, segment, timestamp in keys:
+        got, want = theirs[("train", segment, timestamp)]["annotation"], ours[(part, segment, timestamp)]["annotation"]
+        assert [(t["id"], t["category"], t["attribute"]) for t in got["traffic_element"]] == \
+            [(t["id"], t["category"], t["attribute"]) for t in want["traffic_element"]]
+        for t, u in zip(got["traffic_element"], want["traffic_element"]):
+            assert t["points"].dtype == np.float32
+            np.testing.assert_array_equal(t["points"], u["points"])
+        assert got["topology_lcte"].dtype == np.int8
+        np.testing.assert_array_equal(got["topology_lcte"], want["topology_lcte"])
