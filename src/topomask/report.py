@@ -29,6 +29,7 @@ from topomask.harness.sweeps import Cell, sweep_cells, sweep_file, varying_overr
 from topomask.harness.tables import (
     MissingCellsError,
     TableSpec,
+    absent_metrics,
     aggregate,
     collect,
     expected_values,
@@ -101,6 +102,11 @@ def build_table(
         )
     if tidy.empty:
         raise MissingCellsError(f"table {name}: no records at all for its {len(cells)} cells")
+    absent = absent_metrics(spec, tidy)
+    if absent:
+        print(f"[topomask] {name}: no record has {', '.join(absent)} (DET_t, TOP_lt and OLS need GT with traffic "
+              f"elements, te=on); {'that column is' if len(absent) == 1 else 'those columns are'} left out",
+              file=sys.stderr)
     agg = aggregate(spec, tidy)
     mean, std = pivot(spec, agg, expected_values(spec, cells))
     texts = row_texts(spec, agg, mean.index) if spec.text_columns else None

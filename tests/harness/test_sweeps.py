@@ -18,7 +18,7 @@ PAPER_TABLES = {
     "proposal_configurations": 3, "multiple_proposal_ablation": 4, "multiple_proposal_ablation_train": 4,
     "mask_head_enhancements": 4, "sensor_modalities_long_range": 8, "split_wise": 5, "near_split_comparison": 1,
     "postprocess": 6, "threshold": 11, "centerline_vs_lane_divider": 10, "enhancements_across_heads": 3,
-    "lidar_gains": 8, "metric_modes": 1, "dataset_splits": 5,
+    "lidar_gains": 8, "metric_modes": 1, "dataset_splits": 5, "original_sota": 1,
 }
 
 

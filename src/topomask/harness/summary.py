@@ -8,14 +8,15 @@ import pandas as pd
 
 from topomask.baselines import BASELINE_TYPES
 
-PRINTED_METRICS = ("DET_l", "DET_l_ch", "TOP_ll", "OLS_l", "IoU_lane")
+PRINTED_METRICS = ("DET_l", "DET_l_ch", "TOP_ll", "OLS_l", "DET_t", "TOP_lt", "OLS", "IoU_lane")
 
 
 def results_table(metrics: dict[str, dict[str, dict[str, Any]]]) -> str:
     """Rows: output type x topology mode, the learned outputs first, then the baselines (empty, constant,
     retrieval: :mod:`topomask.baselines`, scored on the same val frames); columns: DET_l, DET_l_ch,
-    TOP_ll, OLS_l and the lane-raster IoU ``IoU_lane`` where the record has it (x100, 1 decimal). Records
-    without baselines show the learned rows only."""
+    TOP_ll, OLS_l, then DET_t, TOP_lt, OLS and the lane-raster IoU ``IoU_lane`` where the record has them (the
+    evaluator gives the first three only on GT with traffic elements) (x100, 1 decimal). Records without
+    baselines show the learned rows only."""
     learned = [o for o in metrics if o not in BASELINE_TYPES]
     baselines = [o for o in BASELINE_TYPES if o in metrics]
     rows = []

@@ -181,6 +181,20 @@ def collect(spec: TableSpec, cells: Sequence[Cell]) -> tuple[pd.DataFrame, list[
     return tidy.reset_index(drop=True), missing
 
 
+def absent_metrics(spec: TableSpec, tidy: pd.DataFrame) -> list[str]:
+    """Metrics that ``spec.where`` names but no kept record has, in the order named.
+
+    The evaluator gives ``DET_t``, ``TOP_lt`` and ``OLS`` only when the GT has traffic elements, so a table
+    asking for them over lane-only records gets none: :func:`pivot` leaves such columns out rather than
+    showing them empty, and the report says which (quoted values of those columns are left out with them).
+    """
+    wanted = spec.where.get("metric")
+    if wanted is None:
+        return []
+    present = set(tidy["metric"]) if "metric" in tidy else set()
+    return [m for m in ([wanted] if isinstance(wanted, str) else wanted) if m not in present]
+
+
 def aggregate(spec: TableSpec, tidy: pd.DataFrame) -> pd.DataFrame:
     """Mean / std / n over seeds per (rows, columns) key, values scaled per metric; the text columns
     present in the records ride along as extra keys."""
