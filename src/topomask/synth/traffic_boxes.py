@@ -123,6 +123,8 @@ def frame_elements(elements: list[TrafficElement], timestamp_ns: int, cam: Camer
     origin = ego_R @ cam.t + ego_t
     out = []
     for te in elements:
+        if np.hypot(te.face[0] - origin[0], te.face[1] - origin[1]) > MAX_RANGE_M + 1.0:
+            continue  # cheap pre-filter; element_box applies the exact 3D range of the face centre
         points = element_box(te, timestamp_ns, cam, R, origin, depth)
         if points is not None:
             out.append({"id": te.id, "category": te.category, "attribute": te.attribute_at(timestamp_ns),
