@@ -33,6 +33,8 @@ depends on the devkit's unstable sort):
   and topology confidences exactly at 0.5, 0.05 and 0.01.
 * ``te_perfect``: the GT submitted as predictions (confidence by order, topology = GT): every score is 1.
 * ``te_float16``: frames like ``te_mixed`` with every predicted array (boxes, lanes, topology) in float16.
+* ``te_float64``: float64 predicted boxes within ~1e-8 of IoU distance 0.75 from their float32 GT, where the
+  devkit's per-scalar dtypes (not a whole-array promotion) decide the match.
 """
 
 from __future__ import annotations
@@ -402,11 +404,69 @@ def case_te_float16(rng: np.random.Generator) -> tuple[dict, dict, dict]:
     return gt, results, {"float16_predictions": 6}
 
 
+def _float64_edge_pairs(rng: np.random.Generator, n: int, flips: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """``n`` (float32 GT box, float64 predicted box) pairs within ~1e-8 of IoU distance 0.75, ``flips`` of them
+    on the other side of it when the GT's height is taken in float64 instead of the devkit's float32.
+
+    The prediction is the GT box shifted right by s and stretched vertically around it, so the devkit's
+    intersection takes its height from the two GT corners (a float32 difference, rounded) and its width
+    from a GT and a predicted corner (float64); s solves IoU = 0.25 for the float64 height.
+    """
+    pairs: list[tuple[np.ndarray, np.ndarray]] = []
+    wanted = {True: flips, False: n - flips}
+    while sum(wanted.values()):
+        k = len(pairs)
+        x, y1 = 60.0 + 500.0 * k, rng.uniform(20.0, 120.0)
+        w, h = rng.uniform(40.0, 200.0), rng.uniform(300.0, 1200.0)
+        g = np.array([[x, y1], [x + w, y1 + h]], np.float32)
+        g64 = g.astype(np.float64)
+        w64, h64, h32 = g64[1, 0] - g64[0, 0], g64[1, 1] - g64[0, 1], float(g[1, 1] - g[0, 1])
+        grow = g64[0, 1] * rng.uniform(0.1, 0.9)
+        shift = w64 * (1.0 - 0.2 * (h64 + 2 * grow + h64) / h64)
+        pred = np.array([[g64[0, 0] + shift, g64[0, 1] - grow], [g64[1, 0] + shift, g64[1, 1] + grow]])
+        area = (pred[1, 0] - pred[0, 0]) * (pred[1, 1] - pred[0, 1]) + float(np.float32(w64) * np.float32(h32))
+
+        def distance(height: float, pred: np.ndarray = pred, area: float = area, g64: np.ndarray = g64) -> float:
+            inter = (g64[1, 0] - pred[0, 0]) * height
+            return 1.0 - inter / (area - inter)
+
+        flip = (distance(h32) < 0.75) != (distance(h64) < 0.75)
+        if wanted[flip]:
+            wanted[flip] -= 1
+            pairs.append((g, pred))
+    return pairs
+
+
+def case_te_float64(rng: np.random.Generator) -> tuple[dict, dict, dict]:
+    """4 frames of 5 lanes and 3 traffic elements, each predicted once with its attribute by a float64 box at the
+    IoU threshold (float32 GT): two of three per frame are matched or not depending on the dtype in which the
+    GT's corner difference is taken (see :func:`_float64_edge_pairs`)."""
+    conf = Confidences(rng)
+    gt, results = {}, {}
+    for f in range(4):
+        key = token(5, f)
+        base = random_gt(rng, 5, 0)
+        pairs = _float64_edge_pairs(rng, 3, 2)
+        elements = [{"id": 500 + k, "category": SIGN, "attribute": 4 + (3 * f + k) % 9, "points": g}
+                    for k, (g, _) in enumerate(pairs)]
+        gt[key] = _with_elements(base, elements, lane_te_topology(rng, 5, len(elements)))
+        pred = predicted_frame(rng, gt[key], conf, te_recall=0.0, te_fp=0)
+        pred["predictions"]["traffic_element"] = [
+            {"id": 1000 + k, "category": SIGN, "attribute": e["attribute"], "points": box, "confidence": conf.take()}
+            for k, (e, (_, box)) in enumerate(zip(elements, pairs))]
+        lanes_p = len(pred["predictions"]["lane_centerline"])
+        pred["predictions"]["topology_lcte"] = np.array(
+            [[guarded(v) for v in row] for row in rng.uniform(0.0, 1.0, (lanes_p, len(pairs)))], np.float32)
+        results[key] = pred
+    return gt, results, {"float64_boxes_at_iou_threshold": 4}
+
+
 CASES: dict[str, tuple[int, Callable[[np.random.Generator], tuple[dict, dict, dict]]]] = {
     "te_mixed": (101, case_te_mixed),
     "te_edges": (102, case_te_edges),
     "te_perfect": (103, case_te_perfect),
     "te_float16": (104, case_te_float16),
+    "te_float64": (105, case_te_float64),
 }
 
 

@@ -13,15 +13,17 @@ import json
 from pathlib import Path
 from types import ModuleType
 
+import numpy as np
 import pytest
 
 from tests.devkit import devkit_check, devkit_score
 from topomask.metrics import evaluate_modes, evaluator
+from topomask.metrics.distances import iou_distance_matrix
 
 REPO = Path(__file__).resolve().parents[2]
 FIXTURES = REPO / "tests" / "fixtures" / "olv2-te"
 SCRIPT = REPO / "benchmarks" / "make_te_fixtures.py"
-CASES = ("te_mixed", "te_edges", "te_perfect", "te_float16")
+CASES = ("te_mixed", "te_edges", "te_perfect", "te_float16", "te_float64")
 MODE_FILES = {"v1.1": "official_v11.json", "remapped": "official_remap.json", "fixed": "official_fixed.json"}
 METRICS = ("DET_l", "DET_l_ch", "DET_t", "TOP_ll", "TOP_lt", "OLS", "OLS_l")
 TOPOLOGY_ABS = 1e-9
@@ -81,6 +83,18 @@ def test_the_iou_threshold_is_strict_on_the_edge_case(monkeypatch: pytest.Monkey
     monkeypatch.setattr(evaluator, "IOU_THRESHOLD", evaluator.IOU_THRESHOLD + 1e-7)
     loose = evaluate_modes(path / "gt.pkl", path / "pred.pkl", ("v1.1",))["v1.1"]["DET_t"]
     assert loose > official
+
+
+def test_mixed_dtype_boxes_follow_the_devkits_scalar_dtypes(monkeypatch: pytest.MonkeyPatch) -> None:
+    """te_float64 has float64 predicted boxes at IoU distance 0.75 from float32 GT: promoting both sides to float64
+    before the arithmetic (instead of the devkit's per-scalar dtypes) decides some matches differently."""
+    path = FIXTURES / "te_float64"
+    official = _reference("te_float64", "v1.1")["DET_t"]
+    assert evaluate_modes(path / "gt.pkl", path / "pred.pkl", ("v1.1",))["v1.1"]["DET_t"] == official
+    monkeypatch.setattr(evaluator, "iou_distance_matrix",
+                        lambda g, p: iou_distance_matrix(np.asarray(g, np.float64), np.asarray(p, np.float64)))
+    promoted = evaluate_modes(path / "gt.pkl", path / "pred.pkl", ("v1.1",))["v1.1"]["DET_t"]
+    assert abs(promoted - official) > 0.01
 
 
 def test_the_case_builder_is_deterministic(tmp_path: Path) -> None:

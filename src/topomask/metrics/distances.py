@@ -14,6 +14,7 @@ Spec: ``../shared/specs/metrics.md`` §1 (devkit ``centerline/evaluation/distanc
   it makes Fréchet the rare case). The Chamfer matrix of ``DET_l_ch`` (TopoBDA's definition) uses
   the same 3 m mask, as the authors' ``evaluate_v11`` does.
 * IoU distance: ``1 - IoU`` of axis-aligned boxes ``[[x1, y1], [x2, y2]]`` in pixels, no +1 convention.
+  Where GT and predictions differ in dtype, each step runs in the dtype the devkit's NumPy scalars have.
 
 Point-to-point distances are float64, as ``scipy.spatial.distance.cdist`` computes them, and the
 means use NumPy's pairwise summation order, so values agree with the devkit's bit for bit in practice.
@@ -221,12 +222,15 @@ def iou_distance_matrix(gt_boxes: np.ndarray, pred_boxes: np.ndarray) -> np.ndar
     """``1 - IoU`` between boxes ``(G, 2, 2)`` and ``(P, 2, 2)`` ``[[x1, y1], [x2, y2]]`` in pixels.
 
     Arithmetic is in the boxes' dtype up to the ratio, as the devkit's scalar code does; a zero union
-    gives NaN (the devkit does not guard it either), which never matches.
+    gives NaN (the devkit does not guard it either), which never matches. Where the two sides have
+    different dtypes (e.g. float64 predictions against the float32 GT) see :func:`_mixed_iou_distance`.
     """
     g = np.asarray(gt_boxes)[:, None]
     p = np.asarray(pred_boxes)[None, :]
     if g.size == 0 or p.size == 0:
         return np.full((len(gt_boxes), len(pred_boxes)), UNMATCHED_DISTANCE)
+    if g.dtype != p.dtype:
+        return _mixed_iou_distance(g, p)
     width = np.maximum(np.minimum(p[..., 1, 0], g[..., 1, 0]) - np.maximum(p[..., 0, 0], g[..., 0, 0]), 0)
     height = np.maximum(np.minimum(p[..., 1, 1], g[..., 1, 1]) - np.maximum(p[..., 0, 1], g[..., 0, 1]), 0)
     inter = width * height
@@ -235,3 +239,60 @@ def iou_distance_matrix(gt_boxes: np.ndarray, pred_boxes: np.ndarray) -> np.ndar
     union = area_p + area_g - inter
     with np.errstate(divide="ignore", invalid="ignore"):
         return 1.0 - (inter / union).astype(np.float64)
+
+
+class _Typed:
+    """Values held exactly in float64 with, per entry, the dtype the devkit's scalar holds them in: a code
+    into ``dtypes`` (0 the predictions', 1 the GT's, 2 their promotion)."""
+
+    def __init__(self, value: np.ndarray, code: np.ndarray, dtypes: tuple[np.dtype, ...]) -> None:
+        self.value, self.code, self.dtypes = value, code, dtypes
+
+    def apply(self, op: np.ufunc, other: _Typed) -> _Typed:
+        """``op(self, other)`` computed, per entry, in the promotion of the two entries' dtypes (equal codes
+        keep theirs, different ones give code 2), as NumPy 1.23 promotes two scalars."""
+        code = np.where(self.code == other.code, self.code, 2)
+        value = np.zeros(np.broadcast_shapes(self.value.shape, other.value.shape))
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            for c, dtype in enumerate(self.dtypes):
+                where = code == c
+                if where.any():
+                    a = np.broadcast_to(self.value, where.shape)[where].astype(dtype)
+                    b = np.broadcast_to(other.value, where.shape)[where].astype(dtype)
+                    value[where] = op(a, b).astype(np.float64)
+        return _Typed(value, code, self.dtypes)
+
+
+def _mixed_iou_distance(g: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """The devkit's ``iou_distance`` where GT ``g`` (G, 1, 2, 2) and predictions ``p`` (1, P, 2, 2) differ in dtype.
+
+    The devkit works on NumPy scalars: ``max(pred, gt)`` / ``min(pred, gt)`` return one of the two
+    scalars (the prediction's on a tie) with its own dtype, and each later operation runs in the promotion
+    of its two operands' dtypes (``max(d, 0)`` gives the int 0 for a negative extent, so the intersection is
+    then exactly 0). A corner difference of two GT coordinates is thus rounded to the GT's float32, where a
+    whole-array promotion would compute it in float64: the IoU distances differ in the last bits, enough to
+    decide a match at distance 0.75 (measured: 45 of 200,000 float64 boxes within 1e-7 of it).
+    """
+    dtypes = (p.dtype, g.dtype, np.result_type(p.dtype, g.dtype))
+    shape = np.broadcast_shapes(g.shape, p.shape)
+    pv, gv = np.broadcast_to(p, shape).astype(np.float64), np.broadcast_to(g, shape).astype(np.float64)
+
+    def typed(value: np.ndarray, code: int | np.ndarray) -> _Typed:
+        return _Typed(value, np.broadcast_to(np.asarray(code), value.shape), dtypes)
+
+    def pick(corner: tuple[int, int], larger: bool) -> _Typed:
+        a, b = pv[..., corner[0], corner[1]], gv[..., corner[0], corner[1]]
+        gt_wins = b > a if larger else b < a
+        return typed(np.where(gt_wins, b, a), gt_wins.astype(np.int64))
+
+    extents = []
+    for axis in (0, 1):
+        extent = pick((1, axis), larger=False).apply(np.subtract, pick((0, axis), larger=True))
+        extents.append(_Typed(np.maximum(extent.value, 0.0), extent.code, dtypes))
+    inter = extents[0].apply(np.multiply, extents[1])
+    side = [(typed(v[..., 1, 0], c).apply(np.subtract, typed(v[..., 0, 0], c)))
+            .apply(np.multiply, typed(v[..., 1, 1], c).apply(np.subtract, typed(v[..., 0, 1], c)))
+            for v, c in ((pv, 0), (gv, 1))]
+    union = side[0].apply(np.add, side[1]).apply(np.subtract, inter)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return 1.0 - inter.apply(np.divide, union).value
