@@ -34,6 +34,7 @@ from topomask.harness.tables import (
     collect,
     expected_values,
     pivot,
+    quoted_values,
     row_texts,
 )
 from topomask.harness.validate import ConfigError, group_options
@@ -104,9 +105,10 @@ def build_table(
         raise MissingCellsError(f"table {name}: no records at all for its {len(cells)} cells")
     absent = absent_metrics(spec, tidy)
     if absent:
+        kept = set(quoted_values(spec, "metric"))
+        fate = [f"{m} {'shown as -- beside the quoted values' if m in kept else 'left out'}" for m in absent]
         print(f"[topomask] {name}: no record has {', '.join(absent)} (DET_t, TOP_lt and OLS need GT with traffic "
-              f"elements, te=on); {'that column is' if len(absent) == 1 else 'those columns are'} left out",
-              file=sys.stderr)
+              f"elements, te=on): {'; '.join(fate)}", file=sys.stderr)
     agg = aggregate(spec, tidy)
     mean, std = pivot(spec, agg, expected_values(spec, cells))
     texts = row_texts(spec, agg, mean.index) if spec.text_columns else None

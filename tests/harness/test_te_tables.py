@@ -132,11 +132,15 @@ def test_report_renders_s7_with_quoted_and_measured_rows(toy_runs: Path, tmp_pat
 
 
 def test_report_names_te_columns_no_record_has(toy_runs: Path, tmp_path: Path, capsys) -> None:
-    """S7 over records without TE metrics (GT without traffic elements): rendered without those columns, and the
-    report says which it left out."""
+    """S7 over records without TE metrics (GT without traffic elements): the quoted rows keep their columns, the
+    measured cells there are missing, and the report says so."""
     _write_records(sweep_cells("original_sota"), _record_metrics(with_traffic_elements=False))
     out = tmp_path / "reports"
     assert report.main(["sweeps=original_sota", "--out", str(out), "--figures", "0"]) == 0
-    assert "no record has DET_t, TOP_lt, OLS" in capsys.readouterr().err
-    header = (out / "original_sota.md").read_text().splitlines()[2]
-    assert header == "| Method | DET_l | TOP_ll |"
+    err = capsys.readouterr().err
+    assert "no record has DET_t, TOP_lt, OLS" in err and "DET_t shown as -- beside the quoted values" in err
+    lines = (out / "original_sota.md").read_text().splitlines()
+    assert lines[2] == "| Method | DET_l | DET_t | TOP_ll | TOP_lt | OLS |"
+    measured = next(line for line in lines if line.startswith("| TopoMaskV3 (M) (ours)")).split(" | ")
+    assert measured[2] == "--" and measured[4] == "--" and measured[5] == "-- |"
+    assert "| STSU † | 12.7 | 43.0 | 2.9 | 19.8 | 29.3 |" in lines

@@ -186,13 +186,31 @@ def absent_metrics(spec: TableSpec, tidy: pd.DataFrame) -> list[str]:
 
     The evaluator gives ``DET_t``, ``TOP_lt`` and ``OLS`` only when the GT has traffic elements, so a table
     asking for them over lane-only records gets none: :func:`pivot` leaves such columns out rather than
-    showing them empty, and the report says which (quoted values of those columns are left out with them).
+    showing them empty, unless quoted rows fill them (:func:`quoted_values`), and the report says which.
     """
     wanted = spec.where.get("metric")
     if wanted is None:
         return []
     present = set(tidy["metric"]) if "metric" in tidy else set()
     return [m for m in ([wanted] if isinstance(wanted, str) else wanted) if m not in present]
+
+
+def quoted_values(spec: TableSpec, field_name: str) -> list[Any]:
+    """Values of column field ``field_name`` that the quoted rows give (their ``values`` keys, ``"col/sub"`` split
+    at ``/``), within ``spec.where``, in order: such columns are kept even where no record has them, so a quoted
+    row is shown whole and the measured cells beside it as missing."""
+    if field_name not in spec.columns:
+        return []
+    level = list(spec.columns).index(field_name)
+    wanted = spec.where.get(field_name)
+    allowed = None if wanted is None else ({wanted} if isinstance(wanted, str) else set(wanted))
+    found: list[Any] = []
+    for quoted in spec.quoted:
+        for key in quoted["values"]:
+            parts = str(key).split("/")
+            if len(parts) == len(spec.columns) and (allowed is None or parts[level] in allowed):
+                found.append(parts[level])
+    return list(dict.fromkeys(found))
 
 
 def aggregate(spec: TableSpec, tidy: pd.DataFrame) -> pd.DataFrame:
@@ -231,12 +249,12 @@ def pivot(
     """(mean, std) tables: rows and columns in ``spec.order``, raw values (not labels).
 
     ``expected`` (from :func:`expected_values`) keeps rows / columns of cells without a record,
-    shown as missing, instead of dropping them.
+    shown as missing, instead of dropping them; so do the columns that quoted rows fill.
     """
     expected = expected or {}
 
     def present(name: str) -> list[Any]:
-        return list(dict.fromkeys([*expected.get(name, []), *agg[name]]))
+        return list(dict.fromkeys([*expected.get(name, []), *agg[name], *quoted_values(spec, name)]))
 
     tables = []
     for stat in ("mean", "std"):
