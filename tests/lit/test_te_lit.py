@@ -137,3 +137,25 @@ def test_te_on_needs_te_images_in_the_batch() -> None:
 def test_unknown_te_size_is_refused() -> None:
     with pytest.raises(ValueError, match=r"te\.size='huge'"):
         module_from_config({**tiny_config(), "te": {**te_config("on"), "size": "huge"}})
+
+
+def test_augmented_te_image_gets_the_lane_front_image_distortion_and_leaves_lane_samples_alone(tmp_path) -> None:
+    from topomask.lit.datamodule import OpenLaneV2Dataset, PhotometricAugment
+    from topomask.model.bev.presets import TINY_GRID
+
+    frames = frames_with_traffic_elements(tmp_path)
+    pre = IMAGE_PREPROCESS["tiny"]
+    kwargs = dict(augment=PhotometricAugment(), augment_seed=3)
+    on = OpenLaneV2Dataset(frames, tmp_path, TINY_GRID, pre, traffic_elements=True, **kwargs)
+    off = OpenLaneV2Dataset(frames, tmp_path, TINY_GRID, pre, **kwargs)
+    plain = OpenLaneV2Dataset(frames, tmp_path, TINY_GRID, pre, traffic_elements=True)
+    for item in ((0, 0), (1, 1), (4, 0)):
+        a, b = on[item], off[item]
+        assert torch.equal(a["images"], b["images"])  # the lane images' augmentation draws are untouched
+        width, height = pre.content_size(pre.front_camera, 97, 128)
+        crop = pre.crop_top(pre.front_camera)
+        # the tiny front image is not resized: the lane input's window is rows crop.. of the TE input
+        torch.testing.assert_close(a["te_image"][:, crop:crop + height, :width], a["images"][0, :, :height, :width],
+                                   rtol=0, atol=1e-6)
+        assert not torch.equal(a["te_image"], plain[item]["te_image"])
+        assert float(a["te_image"][:, :, 97:].abs().max()) == 0.0  # padding stays zero

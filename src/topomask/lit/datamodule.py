@@ -96,6 +96,15 @@ class PhotometricAugment:
             img = img[..., rng.permutation(3)]
         return np.ascontiguousarray(img)
 
+    def replay(self, image: np.ndarray, camera: int, rng: np.random.Generator) -> np.ndarray:
+        """``image`` distorted as camera ``camera`` (0-based, encoder order) of :meth:`__call__` with a generator
+        in ``rng``'s state: the draws of the cameras before it are replayed first (they do not depend on the
+        pixels), so the TE branch's front image gets the same distortion as the lane branch's front image."""
+        dummy = np.zeros((1, 1, 3), dtype=np.float32)
+        for _ in range(camera):
+            self.distort(dummy, rng)
+        return self.distort(image, rng)
+
     def __call__(self, images: torch.Tensor, windows: Sequence[tuple[int, int]],
                  rng: np.random.Generator) -> torch.Tensor:
         """Distort ``images (N, 3, H, W)`` camera by camera, each inside its ``(height, width)`` content window
@@ -266,7 +275,8 @@ class OpenLaneV2Dataset(Dataset):
             (:func:`topomask.raster.build_targets`; the paper's 4 and 4 at 0.5 m cells).
         traffic_elements: also load the traffic-element branch's input and targets (``te.enabled``): the
             sample gains ``te_image`` (the front camera whole, :class:`topomask.model.te.TeImageTransform` at the
-            pre-processing's scale; not augmented), ``te_size`` ``(width, height)`` of the original front image
+            pre-processing's scale; with ``augment``, distorted exactly as the lane branch's front image, inside
+            its content window), ``te_size`` ``(width, height)`` of the original front image
             in pixels and ``te_targets`` (:meth:`TeTargets.from_annotation`; a frame without traffic elements has
             empty ones). Off, samples are exactly the lane-only ones.
     """
@@ -334,6 +344,19 @@ class OpenLaneV2Dataset(Dataset):
             topology = np.zeros((n, n), dtype=np.float32)
         return LaneTargets.from_frame_targets(build_targets(polylines, self.grid, self.mask_px, self.band_px), topology)
 
+    def _augment_te(self, image: torch.Tensor, size: tuple[int, int], epoch: int, index: int) -> torch.Tensor:
+        """The TE front image with the sample's photometric distortion of the front camera (a generator of its
+        own, seeded as the lane images' one, so the lane images' draws are untouched)."""
+        if self.augment is None or self.te_transform is None:
+            raise RuntimeError("_augment_te needs both the augmentation and the TE transform")
+        width, height = self.te_transform.resized_size(*size)
+        out = image.clone()
+        content = image[:, :height, :width].permute(1, 2, 0).numpy()
+        camera = self.cameras.index(self.preprocess.front_camera)
+        distorted = self.augment.replay(content, camera, augment_rng(self.augment_seed, epoch, index))
+        out[:, :height, :width] = torch.from_numpy(distorted).permute(2, 0, 1)
+        return out
+
     def __getitem__(self, item: int | tuple[int, int]) -> dict[str, Any]:
         """Sample ``item``: an index, or ``(epoch, index)`` from :class:`EpochShuffleSampler` (the epoch seeds
         the augmentation; a bare index is epoch 0)."""
@@ -372,6 +395,8 @@ class OpenLaneV2Dataset(Dataset):
         if lidar_path is not None:
             sample["lidar"] = torch.from_numpy(read_lidar_sweep(lidar_path))
         if self.te_transform is not None:
+            if self.augment is not None:
+                te_image = self._augment_te(te_image, te_size, epoch, index)
             sample["te_image"], sample["te_size"] = te_image, torch.tensor(te_size, dtype=torch.int64)
             lanes = sample["targets"]
             sample["te_targets"] = None if lanes is None else TeTargets.from_annotation(
