@@ -159,3 +159,26 @@ def test_augmented_te_image_gets_the_lane_front_image_distortion_and_leaves_lane
                                    rtol=0, atol=1e-6)
         assert not torch.equal(a["te_image"], plain[item]["te_image"])
         assert float(a["te_image"][:, :, 97:].abs().max()) == 0.0  # padding stays zero
+
+
+def test_default_composed_config_builds_the_lane_only_module_and_te_on_adds_the_branch() -> None:
+    """The default run config (te=off) through the harness's stack equals the lane-only construction path
+    (a config without any ``te`` node), parameter for parameter after the same seed; ``te=on`` adds only ``te.*``."""
+    from hydra.utils import instantiate
+
+    from tests.lit.test_factory import composed
+    from topomask.harness import stack
+
+    cfg = composed()
+    assert cfg.te.enabled is False
+    torch.manual_seed(0)
+    default = stack.module(cfg)
+    lane_only = OmegaConf.to_container(cfg, resolve=True)
+    del lane_only["te"]
+    torch.manual_seed(0)
+    reference = module_from_config(lane_only, bev_encoder=instantiate(cfg.bev))
+    a, b = default.state_dict(), reference.state_dict()
+    assert default.te_branch is None and list(a) == list(b) and all(torch.equal(a[k], b[k]) for k in a)
+    with_te = stack.module(composed("te=on")).state_dict()
+    assert [k for k in with_te if not k.startswith("te.")] == list(a)
+    assert any(k.startswith("te.detector.backbone.") for k in with_te)
