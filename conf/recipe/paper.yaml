@@ -9,5 +9,8 @@ defaults:
   - override /sensor: camera
   - override /trainer: gpu
   - override /te: auto
+# the traffic-element branch at the paper's size, its ResNet-50 from the same weights as the BEV encoder's
+# (bev.weights: imagenet, or a local state_dict offline)
 te:
   size: paper
+  sizes: {paper: {backbone: {weights: '${bev.weights}'}}}
