@@ -28,6 +28,7 @@ import lightning.pytorch as pl
 import torch
 from omegaconf import OmegaConf
 
+from _overfit_stop import StopWhenFitted
 from topomask.gt.build import build_dataset
 from topomask.gt.formats import read_collection, subsample_lines
 from topomask.harness.resolvers import CONF_DIR
@@ -40,28 +41,6 @@ from topomask.synth.world import generate_world
 
 METRICS = ("DET_l", "TOP_ll", "DET_t", "TOP_lt", "OLS")
 RESULT_TAG = "OVERFIT_TE_RESULT "
-
-
-class StopWhenFitted(pl.Callback):
-    """Stop once ``mask/v1.1/DET_t`` and ``mask/v1.1/TOP_lt`` reach their targets; keeps the history."""
-
-    def __init__(self, det_t: float, top_lt: float) -> None:
-        self.det_t, self.top_lt = det_t, top_lt
-        self.history: list[tuple[int, float, dict[str, float]]] = []
-        self.reached_at: int | None = None
-        self.start = time.perf_counter()
-
-    def on_validation_end(self, trainer: pl.Trainer, pl_module: pl.LightningModule) -> None:
-        metrics = {k[4:]: float(v) for k, v in trainer.callback_metrics.items() if k.startswith("val/")}
-        step, elapsed = trainer.global_step, time.perf_counter() - self.start
-        self.history.append((step, elapsed, metrics))
-        shown = {name: round(metrics.get(f"mask/v1.1/{name}", float("nan")), 3) for name in METRICS}
-        print(f"step {step:5d}  {elapsed:7.1f} s  loss {float(trainer.callback_metrics.get('train/loss', 0)):.2f}  "
-              f"{shown}", flush=True)
-        if (metrics.get("mask/v1.1/DET_t", 0.0) >= self.det_t and metrics.get("mask/v1.1/TOP_lt", 0.0) >= self.top_lt
-                and self.reached_at is None):
-            self.reached_at = step
-            trainer.should_stop = True
 
 
 def linked_pair(frames: dict, max_lanes: int) -> list:
@@ -123,7 +102,8 @@ def main() -> int:
                                          topology_modes=("v1.1",))
     dm = OpenLaneV2DataModule(frames, frames, world, grid, IMAGE_PREPROCESS["tiny"], batch_size=2, seed=args.seed,
                               traffic_elements=True)
-    stopper = StopWhenFitted(args.det_t, args.top_lt)
+    stopper = StopWhenFitted({"mask/v1.1/DET_t": args.det_t, "mask/v1.1/TOP_lt": args.top_lt},
+                             shown=[f"mask/v1.1/{name}" for name in METRICS])
     trainer = pl.Trainer(accelerator="cpu", max_steps=args.max_steps, gradient_clip_val=35.0, logger=False,
                          enable_checkpointing=False, enable_progress_bar=False, enable_model_summary=False,
                          check_val_every_n_epoch=None, val_check_interval=args.eval_every, num_sanity_val_steps=0,

@@ -37,6 +37,7 @@ import torch
 from omegaconf import OmegaConf
 from scipy.linalg import block_diag
 
+from _overfit_stop import StopWhenFitted
 from topomask.baselines import predictions, submission, to_eval_points
 from topomask.gt.build import build_dataset
 from topomask.gt.formats import read_collection, subsample_lines
@@ -51,31 +52,6 @@ from topomask.synth.world import generate_world
 
 METRICS = ("DET_l", "DET_l_ch", "TOP_ll", "OLS_l")
 RESULT_TAG = "OVERFIT_RESULT "
-
-
-class StopWhenFitted(pl.Callback):
-    """Stop training once ``<output>/v1.1/DET_l`` and ``OLS_l`` and ``bezier/v1.1/DET_l`` reach their targets;
-    keeps the history."""
-
-    def __init__(self, output: str, det: float, ols: float, bezier_det: float) -> None:
-        self.output, self.det, self.ols, self.bezier_det = output, det, ols, bezier_det
-        self.history: list[tuple[int, float, dict[str, float]]] = []
-        self.reached_at: int | None = None
-        self.start = time.perf_counter()
-
-    def on_validation_end(self, trainer: pl.Trainer, pl_module: pl.LightningModule) -> None:
-        metrics = {k[4:]: float(v) for k, v in trainer.callback_metrics.items() if k.startswith("val/")}
-        step, elapsed = trainer.global_step, time.perf_counter() - self.start
-        self.history.append((step, elapsed, metrics))
-        det, ols = metrics.get(f"{self.output}/v1.1/DET_l", 0.0), metrics.get(f"{self.output}/v1.1/OLS_l", 0.0)
-        shown = {k: round(v, 3) for k, v in metrics.items() if k.endswith(("/DET_l", "/TOP_ll", "/OLS_l"))
-                 and "/v1.1/" in k}
-        print(f"step {step:5d}  {elapsed:7.1f} s  loss {float(trainer.callback_metrics.get('train/loss', 0)):.2f}  "
-              f"{shown}", flush=True)
-        bezier = metrics.get("bezier/v1.1/DET_l", 0.0)
-        if det >= self.det and ols >= self.ols and bezier >= self.bezier_det and self.reached_at is None:
-            self.reached_at = step
-            trainer.should_stop = True
 
 
 def busiest_pair(frames: dict, max_lanes: int) -> list:
@@ -144,7 +120,8 @@ def main() -> int:
     grid = module.bev_encoder.grid
     module.val_scorer = ValidationScorer(gt, grid, decode=load("decode", "default"), topology_modes=("v1.1",))
     dm = OpenLaneV2DataModule(frames, frames, world, grid, IMAGE_PREPROCESS["tiny"], batch_size=2, seed=args.seed)
-    stopper = StopWhenFitted(args.output, args.det, args.ols, args.bezier_det)
+    stopper = StopWhenFitted({f"{args.output}/v1.1/DET_l": args.det, f"{args.output}/v1.1/OLS_l": args.ols,
+                              "bezier/v1.1/DET_l": args.bezier_det}, shown=("/DET_l", "/TOP_ll", "/OLS_l"))
     trainer = pl.Trainer(accelerator="cpu", max_steps=args.max_steps, gradient_clip_val=35.0, logger=False,
                          enable_checkpointing=False, enable_progress_bar=False, enable_model_summary=False,
                          check_val_every_n_epoch=None, val_check_interval=args.eval_every, num_sanity_val_steps=0,

@@ -1,0 +1,36 @@
+"""The stopping rule the overfit benchmarks share: stop training once every target metric is reached."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping, Sequence
+
+import lightning.pytorch as pl
+
+
+class StopWhenFitted(pl.Callback):
+    """Stop once every ``targets`` metric (a validation key without ``val/``, e.g. ``mask/v1.1/DET_t``) reaches its
+    value; prints ``shown`` (keys, or key suffixes such as ``/DET_l`` matched among the v1.1 keys) at each validation
+    and keeps the history ``(step, seconds since start, metrics)``; ``reached_at`` is the first step that met them."""
+
+    def __init__(self, targets: Mapping[str, float], shown: Sequence[str]) -> None:
+        self.targets, self.shown = dict(targets), tuple(shown)
+        self.history: list[tuple[int, float, dict[str, float]]] = []
+        self.reached_at: int | None = None
+        self.start = time.perf_counter()
+
+    def _shown(self, metrics: Mapping[str, float]) -> dict[str, float]:
+        exact = {k: round(metrics.get(k, float("nan")), 3) for k in self.shown if not k.startswith("/")}
+        suffixes = tuple(k for k in self.shown if k.startswith("/"))
+        matched = {k: round(v, 3) for k, v in metrics.items() if suffixes and k.endswith(suffixes) and "/v1.1/" in k}
+        return {**exact, **matched}
+
+    def on_validation_end(self, trainer: pl.Trainer, pl_module: pl.LightningModule) -> None:
+        metrics = {k[4:]: float(v) for k, v in trainer.callback_metrics.items() if k.startswith("val/")}
+        step, elapsed = trainer.global_step, time.perf_counter() - self.start
+        self.history.append((step, elapsed, metrics))
+        print(f"step {step:5d}  {elapsed:7.1f} s  loss {float(trainer.callback_metrics.get('train/loss', 0)):.2f}  "
+              f"{self._shown(metrics)}", flush=True)
+        if self.reached_at is None and all(metrics.get(k, 0.0) >= v for k, v in self.targets.items()):
+            self.reached_at = step
+            trainer.should_stop = True
