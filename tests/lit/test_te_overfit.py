@@ -4,7 +4,10 @@ Runs ``benchmarks/overfit_te_tiny.py`` end to end (tiny synthetic world with tra
 lane + TE branches -> predictions written by ``topomask.lit.predictions`` -> ``topomask.metrics``) on the two
 consecutive keyframes of the seed-4 tiny world with 12 centerlines and 2 traffic elements each, 2 of them linked
 to lanes, and parses its ``OVERFIT_TE_RESULT`` line. Required (v1.1, mask output): DET_t >= 0.9 and
-TOP_lt >= 0.8. TOP_lt needs the controlled lanes detected too, so the lanes must fit as in
+TOP_lt >= 0.8. DET_t averages the AP of all 13 attributes and scores 1.0 an attribute with neither GT nor
+predictions (the devkit's rule, ../shared/specs/metrics.md), so on these frames, whose GT holds 2 attributes,
+an untrained branch starts at 11/13 = 0.846 (measured after 4 steps); DET_t >= 0.9 needs the two present
+attributes' APs to sum to 0.7 or more (measured at the stop: 1.0, both at AP 1). TOP_lt needs the controlled lanes detected too, so the lanes must fit as in
 ``tests/lit/test_overfit.py``. ``TOPOMASK_SKIP_OVERFIT=1`` leaves it out of a quick local run.
 """
 
