@@ -7,7 +7,8 @@ to lanes, and parses its ``OVERFIT_TE_RESULT`` line. Required (v1.1, mask output
 TOP_lt >= 0.8. DET_t averages the AP of all 13 attributes and scores 1.0 an attribute with neither GT nor
 predictions (the devkit's rule, ../shared/specs/metrics.md), so on these frames, whose GT holds 2 attributes,
 an untrained branch starts at 11/13 = 0.846 (measured after 4 steps); DET_t >= 0.9 needs the two present
-attributes' APs to sum to 0.7 or more (measured at the stop: 1.0, both at AP 1). TOP_lt needs the controlled lanes detected too, so the lanes must fit as in
+attributes' APs to sum to 0.7 or more (measured at the stop: 1.0, both at AP 1). TOP_lt needs the controlled
+lanes detected too, so the lanes must fit as in
 ``tests/lit/test_overfit.py``. ``TOPOMASK_SKIP_OVERFIT=1`` leaves it out of a quick local run.
 """
 
