@@ -4,10 +4,10 @@ cell's switches, and one real job runs (``range=r100 sensor=camera_lidar``, one 
 Per cell, the expected switches come from the cell's own overrides and the presets' definitions in the paper
 (below), never from the composed config; they are checked against what :mod:`topomask.harness.stack` builds:
 the module (the decoder's cross-attention class, the matcher's Bezier cost, which heads exist, the BEV
-encoder's LiDAR branch and grid extent), the datamodule (representation, LiDAR input, split files, range of
-the GT) and the decoding options (eval-time ``decode.*`` cells). Cells run on the tiny world with the smallest
-model preset (``model=tiny``); a module is built once per distinct model config and a datamodule once per
-distinct data config.
+encoder's LiDAR branch and grid extent, the traffic-element branch), the datamodule (representation, LiDAR input,
+traffic-element inputs, split files, range of the GT) and the decoding options (eval-time ``decode.*`` cells).
+Cells run on the tiny world with the smallest model preset (``model=tiny``); a module is built once per distinct
+model config and a datamodule once per distinct data config.
 """
 
 from __future__ import annotations
@@ -68,6 +68,7 @@ class Switches:
     use_offset: bool = True
     use_height: bool = True
     task: str = "train"
+    te: bool = False
 
 
 PRESETS: dict[str, dict[str, Any]] = {
@@ -100,6 +101,7 @@ SETTERS: dict[str, Any] = {
     "decode.postprocess": lambda v: {"postprocess": POSTPROCESS[v]},
     "decode.use_offset": lambda v: {"use_offset": _flag(v)},
     "decode.use_height": lambda v: {"use_height": _flag(v)},
+    "te": lambda v: {"te": {"off": False, "on": True}[v]},
 }
 
 
@@ -129,13 +131,13 @@ class Built:
         self.datamodules: dict[str, Any] = {}
 
     def module(self, cfg: DictConfig) -> Any:
-        key = _key(cfg, "attention", "matcher", "heads", "sensor", "bev", "model")
+        key = _key(cfg, "attention", "matcher", "heads", "sensor", "bev", "model", "te")
         if key not in self.modules:
             self.modules[key] = stack.module(cfg)
         return self.modules[key]
 
     def datamodule(self, cfg: DictConfig) -> Any:
-        key = _key(cfg, "data", "split", "range", "sensor", "bev", "model.targets")
+        key = _key(cfg, "data", "split", "range", "sensor", "bev", "model.targets", "te")
         if key not in self.datamodules:
             datamodule = stack.datamodule(cfg)
             datamodule.setup("fit")
@@ -172,6 +174,7 @@ def check_module(module: Any, want: Switches) -> None:
     assert encoder.use_lidar == want.lidar and (encoder.lidar is not None) == want.lidar
     assert encoder.camera_names == tuple(RING_CAMERAS)
     check_grid(encoder.grid, want.range)
+    assert (module.te_branch is not None) == want.te
 
 
 def _segments(keys: list) -> set[str]:
@@ -196,6 +199,7 @@ def check_datamodule(datamodule: Any, want: Switches, module: Any) -> None:
     assert val.line_key == LINE_KEYS[want.representation] and val.use_lidar == want.lidar
     sample = val[0]
     assert ("lidar" in sample) == want.lidar
+    assert ("te_image" in sample) == ("te_targets" in sample) == want.te
     assert len(sample["targets"]) == len(val.frames[val.keys[0]]["annotation"][val.line_key])
     half_x = max((float(np.abs(np.asarray(line["points"])[:, 0]).max()) for key in val.keys
                   for line in val.frames[key]["annotation"][val.line_key]), default=0.0)
