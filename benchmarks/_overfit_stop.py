@@ -1,4 +1,4 @@
-"""The stopping rule the overfit benchmarks share: stop training once every target metric is reached."""
+"""What the overfit benchmarks share: the stopping rule (stop once every target metric is reached) and the trainer."""
 
 from __future__ import annotations
 
@@ -34,3 +34,12 @@ class StopWhenFitted(pl.Callback):
         if self.reached_at is None and all(metrics.get(k, 0.0) >= v for k, v in self.targets.items()):
             self.reached_at = step
             trainer.should_stop = True
+
+
+def overfit_trainer(max_steps: int, eval_every: int, stopper: StopWhenFitted) -> pl.Trainer:
+    """The CPU trainer of an overfit run: validation (the scored predictions) every ``eval_every`` steps, no
+    checkpoints, logger or progress bar, the paper's gradient clip 35, stopped by ``stopper``."""
+    return pl.Trainer(accelerator="cpu", max_steps=max_steps, gradient_clip_val=35.0, logger=False,
+                      enable_checkpointing=False, enable_progress_bar=False, enable_model_summary=False,
+                      check_val_every_n_epoch=None, val_check_interval=eval_every, num_sanity_val_steps=0,
+                      callbacks=[stopper])

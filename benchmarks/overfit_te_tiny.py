@@ -28,7 +28,7 @@ import lightning.pytorch as pl
 import torch
 from omegaconf import OmegaConf
 
-from _overfit_stop import StopWhenFitted
+from _overfit_stop import StopWhenFitted, overfit_trainer
 from topomask.gt.build import build_dataset
 from topomask.gt.formats import read_collection, subsample_lines
 from topomask.harness.resolvers import CONF_DIR
@@ -104,10 +104,7 @@ def main() -> int:
                               traffic_elements=True)
     stopper = StopWhenFitted({"mask/v1.1/DET_t": args.det_t, "mask/v1.1/TOP_lt": args.top_lt},
                              shown=[f"mask/v1.1/{name}" for name in METRICS])
-    trainer = pl.Trainer(accelerator="cpu", max_steps=args.max_steps, gradient_clip_val=35.0, logger=False,
-                         enable_checkpointing=False, enable_progress_bar=False, enable_model_summary=False,
-                         check_val_every_n_epoch=None, val_check_interval=args.eval_every, num_sanity_val_steps=0,
-                         callbacks=[stopper])
+    trainer = overfit_trainer(args.max_steps, args.eval_every, stopper)
     trainer.fit(module, datamodule=dm)
     steps, elapsed, metrics = stopper.history[-1]
     scores = {name: metrics.get(f"mask/v1.1/{name}", float("nan")) for name in METRICS}

@@ -37,7 +37,7 @@ import torch
 from omegaconf import OmegaConf
 from scipy.linalg import block_diag
 
-from _overfit_stop import StopWhenFitted
+from _overfit_stop import StopWhenFitted, overfit_trainer
 from topomask.baselines import predictions, submission, to_eval_points
 from topomask.gt.build import build_dataset
 from topomask.gt.formats import read_collection, subsample_lines
@@ -122,10 +122,7 @@ def main() -> int:
     dm = OpenLaneV2DataModule(frames, frames, world, grid, IMAGE_PREPROCESS["tiny"], batch_size=2, seed=args.seed)
     stopper = StopWhenFitted({f"{args.output}/v1.1/DET_l": args.det, f"{args.output}/v1.1/OLS_l": args.ols,
                               "bezier/v1.1/DET_l": args.bezier_det}, shown=("/DET_l", "/TOP_ll", "/OLS_l"))
-    trainer = pl.Trainer(accelerator="cpu", max_steps=args.max_steps, gradient_clip_val=35.0, logger=False,
-                         enable_checkpointing=False, enable_progress_bar=False, enable_model_summary=False,
-                         check_val_every_n_epoch=None, val_check_interval=args.eval_every, num_sanity_val_steps=0,
-                         callbacks=[stopper])
+    trainer = overfit_trainer(args.max_steps, args.eval_every, stopper)
     trainer.fit(module, datamodule=dm)
     steps, elapsed, metrics = stopper.history[-1]
     scores = {output: {name: metrics.get(f"{output}/v1.1/{name}", float("nan")) for name in METRICS}
