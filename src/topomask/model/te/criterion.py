@@ -32,13 +32,17 @@ from dataclasses import dataclass
 import torch
 from scipy.optimize import linear_sum_assignment
 from torch import Tensor, nn
-from torchvision.ops import generalized_box_iou
+from torchvision.ops import box_convert, generalized_box_iou
 
 from topomask.model.criterion import sigmoid_focal_loss
-from topomask.model.te.boxes import cxcywh_to_xyxy
 from topomask.model.te.targets import TeTargets
 
 FOCAL_ALPHA, FOCAL_GAMMA = 0.25, 2.0
+
+
+def _xyxy(boxes: Tensor) -> Tensor:
+    """Normalised ``(..., 4)`` ``(cx, cy, w, h)`` -> ``(x1, y1, x2, y2)``, as GIoU takes them."""
+    return box_convert(boxes, "cxcywh", "xyxy")
 
 
 @dataclass(frozen=True)
@@ -76,8 +80,7 @@ class TeMatcher(nn.Module):
             tgt_boxes = target.boxes.to(prob.device).float()
             cost = (self.cost_class * (pos[:, labels] - neg[:, labels])
                     + self.cost_bbox * torch.cdist(boxes[b].float(), tgt_boxes, p=1)
-                    - self.cost_giou * generalized_box_iou(cxcywh_to_xyxy(boxes[b].float()),
-                                                           cxcywh_to_xyxy(tgt_boxes)))
+                    - self.cost_giou * generalized_box_iou(_xyxy(boxes[b].float()), _xyxy(tgt_boxes)))
             rows, cols = linear_sum_assignment(cost.cpu().numpy())
             indices.append((torch.as_tensor(rows, dtype=torch.int64), torch.as_tensor(cols, dtype=torch.int64)))
         return indices
@@ -89,7 +92,7 @@ def _box_terms(pred: Tensor, target: Tensor, count: float, weights: TeLossWeight
         zero = pred.sum() * 0.0
         return zero, zero
     l1 = (pred - target).abs().sum() / count
-    giou = (1 - torch.diag(generalized_box_iou(cxcywh_to_xyxy(pred), cxcywh_to_xyxy(target)))).sum() / count
+    giou = (1 - torch.diag(generalized_box_iou(_xyxy(pred), _xyxy(target)))).sum() / count
     return weights.l1 * l1, weights.giou * giou
 
 
