@@ -1,7 +1,9 @@
 # The paper's seven findings (issue 15) as effects measured at CPU scale: which sweeps to run (with the cuts the
 # compute budget forces), and per claim the effects, each a signed sum of table cells (mean over seeds) that the
 # claim says is > 0, next to the same effect computed from the paper's table numbers (x100, as the tables print).
-# Read by the findings report, which writes reports/cpu/ (tables, FINDINGS.md, manifest.json):
+# Run (and, rerun after a kill, resume) every sweep below through the harness, then write reports/cpu/ (tables,
+# FINDINGS.md, manifest.json):
+#   python -m topomask.findings conf/findings/cpu.yaml
 #   python -m topomask.report --findings conf/findings/cpu.yaml
 # Each sweep below runs as  python -m topomask.run sweeps=<name> +scale=cpu seed=0,1,2 <its overrides>.
 # Table names (T1-T7 main paper, S1-S7 supplementary, in the order of ../shared/paper/topomaskv3-paper.tex) as
@@ -12,16 +14,16 @@ seeds: [0, 1, 2]
 # overrides that cut cells for the compute budget go here and each cut is listed under `cuts`
 # sensor=camera_lidar replaces the paper tables' camera-only setting (see `deviations`) in every sweep but T4's
 sweeps:
+  dataset_splits: []                                       # T1 (task=prepare: split statistics, no training;
+                                                           # no effect reads it, listed so claim 3's T1 is reported)
   proposal_configurations: [sensor=camera_lidar]           # T2, eval-only
   multiple_proposal_ablation: [sensor=camera_lidar]        # T3, eval-only
   postprocess: [sensor=camera_lidar]                       # S4, eval-only
   threshold: [sensor=camera_lidar]                         # S5, eval-only
+  metric_modes: [sensor=camera_lidar]                      # S3 (its Near trainings are split_wise's near cells)
   split_wise: [sensor=camera_lidar, "split=original,near,farA"]   # T6 (cut: farB, farC)
-  dataset_splits: []                                       # T1 (task=prepare: split statistics, no training;
-                                                           # no effect reads it, listed so claim 3's T1 is reported)
-  sensor_modalities_long_range: ["split=original"]         # T4 (cut: near)
   mask_head_enhancements: [sensor=camera_lidar, "experiment=enh_base,enh_ml1m,enh_bda"]   # T5 (cut: enh_aux_bezier)
-  metric_modes: [sensor=camera_lidar]                      # S3, eval-only (Near: split_wise's near training)
+  sensor_modalities_long_range: ["split=original"]         # T4 (cut: near)
 deviations:
   - "Camera + LiDAR instead of the paper's camera-only setting in every table but T4 (T2, T3, T5, T6, S3, S4, S5):
     at CPU scale the synthetic world's cameras render at 1/16 of AV2's resolution and show the lane paint only
@@ -52,8 +54,9 @@ cuts:
 #   3. camera_lidar / farA: split_wise farA
 #   4-5. mask_head_enhancements enh_base, enh_ml1m
 #   6-8. sensor_modalities_long_range camera / r50, camera / r100, camera_lidar / r100
-#   8 per seed x 3 seeds = 24 trainings x 14 min = 336 min = 5.6 h <= 6 h (a ninth configuration would make
-#   27 x 14 = 378 min = 6.3 h). Uncut, the same claims need 1 + 4 (split_wise) + 3 (enhancements) + 6
+#   8 per seed x 3 seeds = 24 trainings x 14 min = 336 min = 5.6 h <= 6 h on the 2-core AVX-512/AMX machine (bf16
+#   convolutions; a ninth configuration would make 27 x 14 = 378 min = 6.3 h). On the 2-core AVX2 machine (fp32)
+#   a camera + LiDAR training takes about 30 min (1.2 s a step), so the same 24 take about 12 h there. Uncut, the same claims need 1 + 4 (split_wise) + 3 (enhancements) + 6
 #   (sensor_modalities_long_range) + 8 (lidar_gains) = 22 per seed = 66 trainings = 15.4 h.
 claims:
   - id: offsets_heights

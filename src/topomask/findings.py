@@ -1,0 +1,121 @@
+"""``python -m topomask.findings``: run, or resume, every sweep of a findings set through the harness.
+
+    python -m topomask.findings conf/findings/cpu.yaml                # every sweep, in the file's order
+    python -m topomask.findings conf/findings/cpu.yaml --dry-run      # print the commands, run nothing
+    python -m topomask.findings conf/findings/cpu.yaml --only metric_modes split_wise
+    python -m topomask.findings conf/findings/cpu.yaml -- trainer.enable_progress_bar=False
+
+Each sweep runs as its own ``python -m topomask.run sweeps=<name> +scale=<scale> seed=<seeds> <its overrides>``
+(:meth:`topomask.harness.findings.FindingsSpec.command`, the command ``manifest.json`` and ``--status`` name). So
+a killed findings run, rerun, resumes through the harness's own checkpoints and records: finished cells are
+skipped, interrupted trainings go on from their last checkpoint. A sweep whose cells are all done is skipped
+without starting Hydra. A failed sweep is reported and the next one runs; the exit status is 1 if any failed.
+Overrides after ``--`` are appended to every command. One that changes a training key gives other hashes than
+the findings file's cells, so use it only for settings outside the hash, such as the progress bar.
+
+The sweeps run in the findings file's order, and trainings are shared across sweeps: a later sweep whose trainings
+an earlier one made re-decodes them only. Then ``python -m topomask.report --findings <file>`` writes the report.
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from topomask.harness.findings import FindingsSpec
+from topomask.harness.resolvers import register_resolvers
+
+Runner = Callable[[list[str]], int]
+
+
+def sweep_done(spec: FindingsSpec, sweep: str) -> tuple[int, int]:
+    """``(done, total)`` cells of ``sweep`` in ``spec`` (records on disk, as ``report --status`` counts them)."""
+    from topomask.harness.status import JobState, cell_status
+    from topomask.harness.sweeps import sweep_cells
+
+    cells = sweep_cells(sweep, spec.overrides(sweep))
+    return sum(cell_status(c).state is JobState.DONE for c in cells), len(cells)
+
+
+def selected_sweeps(spec: FindingsSpec, only: Sequence[str] | None) -> list[str]:
+    """The sweeps to run, in the findings file's order: all, or those named in ``only``.
+
+    Raises:
+        ValueError: a name in ``only`` that is not one of the file's sweeps (naming the file and the choices).
+    """
+    unknown = [name for name in only or () if name not in spec.sweeps]
+    if unknown:
+        raise ValueError(f"{spec.source}: --only {', '.join(unknown)}: not a sweep of this findings file "
+                         f"(its sweeps: {', '.join(spec.sweeps)})")
+    return [name for name in spec.sweeps if not only or name in only]
+
+
+def _subprocess(command: list[str]) -> int:
+    return subprocess.run(command, check=False).returncode
+
+
+def run_findings(spec: FindingsSpec, sweeps: Sequence[str], extra: Sequence[str] = (), dry_run: bool = False,
+                 runner: Runner = _subprocess, done: Callable[[FindingsSpec, str], tuple[int, int]] = sweep_done
+                 ) -> list[str]:
+    """Run ``sweeps`` of ``spec`` one after another; returns the names of those that failed (nonzero exit).
+
+    ``runner`` runs one argv (default: a subprocess of this Python); ``done`` counts a sweep's finished cells.
+    With ``dry_run`` the commands are printed and nothing runs.
+    """
+    failed = []
+    for index, sweep in enumerate(sweeps, 1):
+        command = f"{spec.command(sweep)}{''.join(' ' + e for e in extra)}"
+        if dry_run:
+            print(command)
+            continue
+        finished, total = done(spec, sweep)
+        head = f"[topomask] findings {index}/{len(sweeps)} {sweep}: {finished}/{total} cells done"
+        if finished == total:
+            print(f"{head}, skipped", flush=True)
+            continue
+        print(f"{head}; running {command}", flush=True)
+        start = time.monotonic()
+        argv = [sys.executable, "-m", "topomask.run", f"sweeps={sweep}", *spec.overrides(sweep), *extra]
+        code = runner(argv)
+        minutes = (time.monotonic() - start) / 60
+        if code != 0:
+            failed.append(sweep)
+        print(f"[topomask] findings {sweep}: {'exit ' + str(code) if code else 'finished'} after {minutes:.1f} min",
+              flush=True)
+    return failed
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m topomask.findings", description=__doc__.split("\n")[0])
+    parser.add_argument("findings", type=Path, help="a findings file, e.g. conf/findings/cpu.yaml")
+    parser.add_argument("--only", nargs="+", default=None, metavar="SWEEP", help="run only these of its sweeps")
+    parser.add_argument("--dry-run", action="store_true", help="print each sweep's command, run nothing")
+    parser.epilog = "Overrides after -- are appended to every sweep's command."
+    argv = list(sys.argv[1:] if argv is None else argv)
+    extra = argv[argv.index("--") + 1:] if "--" in argv else []
+    args = parser.parse_args(argv[:argv.index("--")] if "--" in argv else argv)
+    if not args.findings.is_file():
+        parser.error(f"{args.findings}: no such findings file (conf/findings/<scale>.yaml)")
+    register_resolvers()
+    spec = FindingsSpec.load(args.findings)
+    try:
+        sweeps = selected_sweeps(spec, args.only)
+    except ValueError as err:
+        parser.error(str(err))
+    failed = run_findings(spec, sweeps, extra, args.dry_run)
+    if args.dry_run:
+        return 0
+    if failed:
+        print(f"[topomask] findings: {len(failed)} sweep(s) failed: {', '.join(failed)}; rerun the same command "
+              "to retry them (finished cells are kept)", file=sys.stderr)
+        return 1
+    print(f"[topomask] findings: every sweep ran; report: python -m topomask.report --findings {args.findings}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
