@@ -12,7 +12,7 @@ from topomask.findings import main, run_findings, selected_sweeps, sweep_done
 from topomask.harness.findings import FindingsSpec
 from topomask.harness.resolvers import register_resolvers
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 CPU_FINDINGS = REPO / "conf" / "findings" / "cpu.yaml"
 
 
