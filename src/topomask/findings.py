@@ -9,7 +9,8 @@ Each sweep runs as its own ``python -m topomask.run sweeps=<name> +scale=<scale>
 (:meth:`topomask.harness.findings.FindingsSpec.command`, the command ``manifest.json`` and ``--status`` name). So
 a killed findings run, rerun, resumes through the harness's own checkpoints and records: finished cells are
 skipped, interrupted trainings go on from their last checkpoint. A sweep whose cells are all done is skipped
-without starting Hydra. A failed sweep is reported and the next one runs; the exit status is 1 if any failed.
+without starting Hydra. A sweep that exits nonzero, or leaves a cell without a record (a multirun reports a failed
+job and goes on), counts as failed: it is reported, the next one runs, and the exit status is 1.
 Overrides after ``--`` are appended to every command. One that changes a training key gives other hashes than
 the findings file's cells, so use it only for settings outside the hash, such as the progress bar.
 
@@ -61,7 +62,8 @@ def _subprocess(command: list[str]) -> int:
 def run_findings(spec: FindingsSpec, sweeps: Sequence[str], extra: Sequence[str] = (), dry_run: bool = False,
                  runner: Runner = _subprocess, done: Callable[[FindingsSpec, str], tuple[int, int]] = sweep_done
                  ) -> list[str]:
-    """Run ``sweeps`` of ``spec`` one after another; returns the names of those that failed (nonzero exit).
+    """Run ``sweeps`` of ``spec`` one after another; returns the names of those that failed (a nonzero exit, or
+    cells still without a record after the run).
 
     ``runner`` runs one argv (default: a subprocess of this Python); ``done`` counts a sweep's finished cells.
     With ``dry_run`` the commands are printed and nothing runs.
@@ -82,9 +84,10 @@ def run_findings(spec: FindingsSpec, sweeps: Sequence[str], extra: Sequence[str]
         argv = [sys.executable, "-m", "topomask.run", f"sweeps={sweep}", *spec.overrides(sweep), *extra]
         code = runner(argv)
         minutes = (time.monotonic() - start) / 60
-        if code != 0:
+        finished, total = done(spec, sweep)  # a multirun goes on past a failed job and exits 0: count the records
+        if code != 0 or finished < total:
             failed.append(sweep)
-        print(f"[topomask] findings {sweep}: {'exit ' + str(code) if code else 'finished'} after {minutes:.1f} min",
+        print(f"[topomask] findings {sweep}: exit {code} after {minutes:.1f} min, {finished}/{total} cells done",
               flush=True)
     return failed
 
@@ -113,7 +116,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"[topomask] findings: {len(failed)} sweep(s) failed: {', '.join(failed)}; rerun the same command "
               "to retry them (finished cells are kept)", file=sys.stderr)
         return 1
-    print(f"[topomask] findings: every sweep ran; report: python -m topomask.report --findings {args.findings}")
+    print(f"[topomask] findings: every cell has a record; report: python -m topomask.report --findings "
+          f"{args.findings}")
     return 0
 
 

@@ -52,18 +52,25 @@ def test_a_missing_findings_file_is_refused(tmp_path: Path, capsys) -> None:
 
 
 def test_done_sweeps_are_skipped_and_failed_ones_collected(spec: FindingsSpec) -> None:
-    counts = {"postprocess": (18, 18), "threshold": (3, 33), "metric_modes": (0, 3)}
+    """postprocess is done (skipped); threshold exits 1; metric_modes exits 0 but leaves a cell without a record
+    (a multirun goes on past a failed job); dataset_splits runs and completes."""
+    before = {"postprocess": (18, 18), "threshold": (3, 33), "metric_modes": (0, 3), "dataset_splits": (0, 5)}
+    after = {"threshold": (3, 33), "metric_modes": (2, 3), "dataset_splits": (5, 5)}
     ran: list[list[str]] = []
 
     def runner(argv: list[str]) -> int:
         ran.append(argv)
         return 1 if "sweeps=threshold" in argv else 0
 
-    failed = run_findings(spec, ["postprocess", "threshold", "metric_modes"], ["x=1"], runner=runner,
-                          done=lambda _spec, sweep: counts[sweep])
-    assert failed == ["threshold"]
+    def done(_spec: FindingsSpec, sweep: str) -> tuple[int, int]:
+        ran_it = any(f"sweeps={sweep}" in argv for argv in ran)
+        return (after if ran_it else before)[sweep]
+
+    order = ["postprocess", "threshold", "metric_modes", "dataset_splits"]
+    failed = run_findings(spec, order, ["x=1"], runner=runner, done=done)
+    assert failed == ["threshold", "metric_modes"]
     assert ran == [[sys.executable, "-m", "topomask.run", f"sweeps={s}", *spec.overrides(s), "x=1"]
-                   for s in ("threshold", "metric_modes")]
+                   for s in order[1:]]
 
 
 def test_sweep_done_counts_records_in_the_runs_folder(spec: FindingsSpec, tmp_path: Path, monkeypatch) -> None:
