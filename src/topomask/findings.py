@@ -35,11 +35,11 @@ Runner = Callable[[list[str]], int]
 
 def sweep_done(spec: FindingsSpec, sweep: str) -> tuple[int, int]:
     """``(done, total)`` cells of ``sweep`` in ``spec`` (records on disk, as ``report --status`` counts them)."""
-    from topomask.harness.status import JobState, cell_status
+    from topomask.harness.status import count_done
     from topomask.harness.sweeps import sweep_cells
 
     cells = sweep_cells(sweep, spec.overrides(sweep))
-    return sum(cell_status(c).state is JobState.DONE for c in cells), len(cells)
+    return count_done(cells), len(cells)
 
 
 def selected_sweeps(spec: FindingsSpec, only: Sequence[str] | None) -> list[str]:

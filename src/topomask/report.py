@@ -22,9 +22,8 @@ from pathlib import Path
 
 from topomask.baselines import BASELINE_TYPES
 from topomask.harness.findings import FindingsSpec, record_commits, write_findings
-from topomask.harness.jobs import JobState
 from topomask.harness.render import bar_chart, to_csv, to_latex, to_markdown
-from topomask.harness.status import cell_record, cell_status
+from topomask.harness.status import cell_record, cell_status, count_done
 from topomask.harness.sweeps import Cell, sweep_cells, sweep_file, varying_overrides
 from topomask.harness.tables import (
     MissingCellsError,
@@ -148,7 +147,7 @@ def findings_report(path: Path, out_dir: Path | None, allow_partial: bool, statu
         done = total = 0
         for sweep in spec.sweeps:
             cells = sweep_cells(sweep, spec.overrides(sweep))
-            finished = sum(cell_status(c).state is JobState.DONE for c in cells)
+            finished = count_done(cells)
             done, total = done + finished, total + len(cells)
             print(f"== {sweep}: {finished}/{len(cells)} done   ({spec.command(sweep)})")
             print("\n".join(status_lines(cells)))
@@ -201,7 +200,7 @@ def main(argv: list[str] | None = None) -> int:
             if args.status:
                 cells = sweep_cells(name, overrides)
                 lines = status_lines(cells)
-                done = sum(cell_status(c).state is JobState.DONE for c in cells)
+                done = count_done(cells)
                 print(f"== {name}: {done}/{len(cells)} done")
                 print("\n".join(lines))
                 continue

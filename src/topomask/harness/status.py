@@ -37,3 +37,8 @@ def cell_status(cell: Cell) -> JobStatus:
     if training.state is JobState.MISSING and not training.detail:
         return JobStatus(JobState.MISSING, f"training {trained.name} not started")
     return JobStatus(training.state, f"training {trained.name}: {training.detail}".rstrip(": "))
+
+
+def count_done(cells: list[Cell]) -> int:
+    """How many of ``cells`` have a finished record (what ``report --status`` counts as done)."""
+    return sum(cell_status(c).state is JobState.DONE for c in cells)
