@@ -182,3 +182,25 @@ def test_missing_cells_make_effects_inconclusive_and_status_says_so(findings_fil
     assert "**1 of 9 cells have no record yet**" in md
     assert "| Original above Near above FarA | T6 | inconclusive |" in md
     assert json.loads((out / "manifest.json").read_text())["cells"][0]["metrics"] is None
+
+
+@pytest.mark.parametrize(("resumed_from", "timed"), [(None, 1500), (150, 1350)])
+def test_manifest_train_minutes_say_which_steps_they_cover(findings_file: Path, tmp_path: Path,
+                                                           resumed_from: int | None, timed: int) -> None:
+    """A resumed training's record times only its final attempt: the manifest says how many steps that was."""
+    spec = FindingsSpec.load(findings_file)
+    cells = sweep_cells("split_wise", spec.overrides("split_wise"))
+    trained = tmp_path / "trained"
+    write_record(trained, RunRecord(kind="train", config_hash="t", config={}, seed=0, git={}, metrics={},
+                                    timings_s={"fit": 600.0, "fit_cpu": 1170.0}, hardware={},
+                                    resumed_from_step=resumed_from, steps=1500))
+    write_record(cell_record_dir(cells[0]), RunRecord(
+        kind="eval", config_hash=cell_record_dir(cells[0]).name, config={}, seed=0, git={}, metrics=_metrics(cells[0]),
+        timings_s={}, hardware={}, extra={"trained_dir": str(trained)}))
+    out = tmp_path / "reports"
+    assert report.main(["--findings", str(findings_file), "--out", str(out), "--allow-partial"]) == 0
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert "train_timed_steps" in manifest["train_minutes"]
+    first, second = manifest["cells"][:2]
+    assert (first["train_wall_min"], first["train_cpu_min"], first["train_timed_steps"]) == (10.0, 19.5, timed)
+    assert (second["train_wall_min"], second["train_cpu_min"], second["train_timed_steps"]) == (None, None, None)

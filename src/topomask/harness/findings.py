@@ -270,16 +270,28 @@ def record_commits(cells: Sequence[Cell]) -> list[str]:
     return sorted(commits)
 
 
-def _train_minutes(cell: Cell) -> dict[str, float | None]:
-    """The wall and CPU minutes of the cell's training (from its training record; None where not recorded)."""
+def _train_minutes(cell: Cell) -> dict[str, float | int | None]:
+    """The wall and CPU minutes of the cell's training and the steps they cover (None where not recorded).
+
+    The minutes are those of the training's final attempt (the record's fit timings). A training resumed from a
+    checkpoint ran its first ``resumed_from_step`` steps in earlier, untimed attempts, so ``train_timed_steps``
+    says how many of its steps the minutes cover.
+    """
     record = cell_record(cell)
     trained = read_record(Path(record.extra.get("trained_dir", ""))) if record is not None else None
     if trained is None:
-        return {"train_wall_min": None, "train_cpu_min": None}
+        return {"train_wall_min": None, "train_cpu_min": None, "train_timed_steps": None}
     timings = trained.timings_s
     cpu = timings.get("fit_cpu")
+    timed = None if trained.steps is None else trained.steps - (trained.resumed_from_step or 0)
     return {"train_wall_min": round(float(timings["fit"]) / 60, 2),
-            "train_cpu_min": None if cpu is None else round(float(cpu) / 60, 2)}
+            "train_cpu_min": None if cpu is None else round(float(cpu) / 60, 2),
+            "train_timed_steps": timed}
+
+
+TRAIN_MINUTES_NOTE = ("train_wall_min and train_cpu_min: wall-clock and CPU minutes of the cell's training in its "
+                      "final attempt, which ran train_timed_steps of its steps (a training resumed from a "
+                      "checkpoint ran the others in earlier attempts, not timed); null for a cell without a training")
 
 
 def manifest(spec: FindingsSpec, cells: Mapping[str, Sequence[Cell]], command: str) -> dict[str, Any]:
@@ -297,7 +309,7 @@ def manifest(spec: FindingsSpec, cells: Mapping[str, Sequence[Cell]], command: s
             })
     every = [c for group in cells.values() for c in group]
     return {"scale": spec.scale, "seeds": list(spec.seeds), "command": command,
-            "record_commits": record_commits(every), "cells": rows}
+            "record_commits": record_commits(every), "train_minutes": TRAIN_MINUTES_NOTE, "cells": rows}
 
 
 def findings_markdown(spec: FindingsSpec, results: Mapping[str, list[EffectResult]], command: str,
