@@ -56,8 +56,10 @@ cuts:
 #   6-8. sensor_modalities_long_range camera / r50, camera / r100, camera_lidar / r100
 #   8 per seed x 3 seeds = 24 trainings x 14 min = 336 min = 5.6 h <= 6 h on the 2-core AVX-512/AMX machine (bf16
 #   convolutions; a ninth configuration would make 27 x 14 = 378 min = 6.3 h). On the 2-core AVX2 machine (fp32)
-#   a camera + LiDAR training takes about 30 min (1.2 s a step), so the same 24 take about 12 h there. Uncut, the same claims need 1 + 4 (split_wise) + 3 (enhancements) + 6
-#   (sensor_modalities_long_range) + 8 (lidar_gains) = 22 per seed = 66 trainings = 15.4 h.
+#   a camera + LiDAR training takes 17-18 min (0.7 s a step) when nothing else runs and up to 36 min beside other
+#   work (manifest.json's train_wall_min), so the same 24 take 7 h or more there. Uncut, the same claims need
+#   1 + 4 (split_wise) + 3 (enhancements) + 6 (sensor_modalities_long_range) + 8 (lidar_gains) = 22 per seed
+#   = 66 trainings = 15.4 h.
 claims:
   - id: offsets_heights
     title: "Offsets and heights beat baseline extraction; multi-point proposals beat single-point"
