@@ -42,7 +42,7 @@ from omegaconf import OmegaConf
 from scipy import stats
 
 from topomask.baselines import BASELINE_TYPES
-from topomask.harness.records import read_record
+from topomask.harness.records import RunRecord, read_record
 from topomask.harness.status import cell_record
 from topomask.harness.sweeps import Cell, sweep_cells, sweep_file
 from topomask.harness.tables import TableSpec, collect
@@ -270,14 +270,14 @@ def record_commits(cells: Sequence[Cell]) -> list[str]:
     return sorted(commits)
 
 
-def _train_minutes(cell: Cell) -> dict[str, float | int | None]:
-    """The wall and CPU minutes of the cell's training and the steps they cover (None where not recorded).
+def _train_minutes(record: RunRecord | None) -> dict[str, float | int | None]:
+    """The wall and CPU minutes of the training behind a cell's ``record`` and the steps they cover (None where not
+    recorded).
 
     The minutes are those of the training's final attempt (the record's fit timings). A training resumed from a
     checkpoint ran its first ``resumed_from_step`` steps in earlier, untimed attempts, so ``train_timed_steps``
     says how many of its steps the minutes cover.
     """
-    record = cell_record(cell)
     trained = read_record(Path(record.extra.get("trained_dir", ""))) if record is not None else None
     if trained is None:
         return {"train_wall_min": None, "train_cpu_min": None, "train_timed_steps": None}
@@ -304,7 +304,7 @@ def manifest(spec: FindingsSpec, cells: Mapping[str, Sequence[Cell]], command: s
                 "table": sweep,
                 "overrides": list(cell.overrides),
                 "command": "python -m topomask.run " + " ".join(cell.overrides),
-                **_train_minutes(cell),
+                **_train_minutes(record),
                 "metrics": None if record is None else record.metrics,
             })
     every = [c for group in cells.values() for c in group]
