@@ -278,7 +278,8 @@ def _train_minutes(record: RunRecord | None) -> dict[str, float | int | None]:
     checkpoint ran its first ``resumed_from_step`` steps in earlier, untimed attempts, so ``train_timed_steps``
     says how many of its steps the minutes cover.
     """
-    trained = read_record(Path(record.extra.get("trained_dir", ""))) if record is not None else None
+    trained_dir = None if record is None else record.extra.get("trained_dir")
+    trained = None if trained_dir is None else read_record(Path(trained_dir))
     if trained is None:
         return {"train_wall_min": None, "train_cpu_min": None, "train_timed_steps": None}
     timings = trained.timings_s
