@@ -4,6 +4,7 @@
     python -m topomask.findings conf/findings/cpu.yaml --dry-run      # print the commands, run nothing
     python -m topomask.findings conf/findings/cpu.yaml --only metric_modes split_wise
     python -m topomask.findings conf/findings/cpu.yaml -- trainer.enable_progress_bar=False
+    python -m topomask.findings conf/findings/cpu.yaml --restore reports/cpu/manifest.json   # records from a manifest
 
 Each sweep runs as its own ``python -m topomask.run sweeps=<name> +scale=<scale> seed=<seeds> <its overrides>``
 (:meth:`topomask.harness.findings.FindingsSpec.command`, the command ``manifest.json`` and ``--status`` name). So
@@ -13,6 +14,11 @@ without starting Hydra. A sweep that exits nonzero, or leaves a cell without a r
 job and goes on), counts as failed: it is reported, the next one runs, and the exit status is 1.
 Overrides after ``--`` are appended to every command. One that changes a training key gives other hashes than
 the findings file's cells, so use it only for settings outside the hash, such as the progress bar.
+
+``--restore`` writes, in a checkout without the run folders (a fresh clone), the records of every cell the
+committed ``manifest.json`` has metrics for (:mod:`topomask.harness.restore`) and runs nothing: the report then
+regenerates from them, and a findings run trains only the cells the manifest lacks. It exits 1 when a record
+already on disk has other metrics than the manifest's.
 
 The sweeps run in the findings file's order, and trainings are shared across sweeps: a later sweep whose trainings
 an earlier one made re-decodes them only. Then ``python -m topomask.report --findings <file>`` writes the report.
@@ -92,11 +98,30 @@ def run_findings(spec: FindingsSpec, sweeps: Sequence[str], extra: Sequence[str]
     return failed
 
 
+def restore(spec: FindingsSpec, manifest: Path) -> int:
+    """``--restore``: the manifest's records for the cells of ``spec`` that have none; 1 when a record on disk
+    differs from the manifest."""
+    from topomask.harness.restore import restore_records
+    from topomask.harness.sweeps import sweep_cells
+
+    cells = {sweep: sweep_cells(sweep, spec.overrides(sweep)) for sweep in spec.sweeps}
+    result = restore_records(manifest, cells, spec.scale, spec.seeds)
+    print(f"[topomask] restore {manifest}: {len(result.restored)} record(s) written ({len(result.trainings)} of "
+          f"them with a restored training record, no checkpoint), {result.kept} already on disk, "
+          f"{result.without_metrics} manifest cell(s) without metrics")
+    for command, what in result.differ:
+        print(f"[topomask] restore: the record on disk of `{command}` differs from the manifest: {what}",
+              file=sys.stderr)
+    return 1 if result.differ else 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m topomask.findings", description=__doc__.split("\n")[0])
     parser.add_argument("findings", type=Path, help="a findings file, e.g. conf/findings/cpu.yaml")
     parser.add_argument("--only", nargs="+", default=None, metavar="SWEEP", help="run only these of its sweeps")
     parser.add_argument("--dry-run", action="store_true", help="print each sweep's command, run nothing")
+    parser.add_argument("--restore", type=Path, default=None, metavar="MANIFEST",
+                        help="write the records of a committed manifest.json for cells without one, run nothing")
     parser.epilog = "Overrides after -- are appended to every sweep's command."
     argv = list(sys.argv[1:] if argv is None else argv)
     extra = argv[argv.index("--") + 1:] if "--" in argv else []
@@ -105,6 +130,13 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"{args.findings}: no such findings file (conf/findings/<scale>.yaml)")
     register_resolvers()
     spec = FindingsSpec.load(args.findings)
+    if args.restore is not None:
+        from topomask.harness.restore import ManifestError
+
+        try:
+            return restore(spec, args.restore)
+        except ManifestError as err:
+            parser.error(str(err))
     try:
         sweeps = selected_sweeps(spec, args.only)
     except ValueError as err:

@@ -22,9 +22,11 @@ FINDINGS.md too):
   otherwise.
 
 :func:`write_findings` writes ``FINDINGS.md`` and ``manifest.json`` (every cell: its table, overrides, the exact
-command that makes it from an empty folder, its training minutes, its recorded metrics) from the records alone, so
-regenerating them from the same records gives the same bytes. Both name the command that produced them and the
-commits the records were made at (never the commit of the report run, which would change the bytes).
+command that makes it from an empty folder, its training minutes, its recorded metrics, the commits its record was
+made at) from the records alone, so regenerating them from the same records gives the same bytes. Both name the
+command that produced them and the commits the records were made at (never the commit of the report run, which
+would change the bytes). The manifest holds everything the report reads from a record, so a checkout without the
+run folders restores the records from it (:mod:`topomask.harness.restore`) and regenerates the same files.
 """
 
 from __future__ import annotations
@@ -260,14 +262,21 @@ def _fmt(value: float | None, digits: int = 1) -> str:
     return "--" if value is None or not math.isfinite(value) else f"{value:+.{digits}f}"
 
 
+def made_at(record: RunRecord | None) -> list[str]:
+    """The commits (12 hex digits, ``-dirty`` for a dirty tree) ``record`` was made at: its own, or for a record
+    restored from a manifest (:mod:`topomask.harness.restore`) those the manifest gives for it."""
+    if record is None:
+        return []
+    if "restored" in record.extra:
+        return list(record.extra["restored"]["made_at"])
+    if not record.git.get("commit"):
+        return []
+    return [str(record.git["commit"])[:12] + ("-dirty" if record.git.get("dirty") else "")]
+
+
 def record_commits(cells: Sequence[Cell]) -> list[str]:
-    """The commits (12 hex digits, ``-dirty`` for a dirty tree) the records of ``cells`` were made at, sorted."""
-    commits = set()
-    for cell in cells:
-        record = cell_record(cell)
-        if record is not None and record.git.get("commit"):
-            commits.add(str(record.git["commit"])[:12] + ("-dirty" if record.git.get("dirty") else ""))
-    return sorted(commits)
+    """The commits the records of ``cells`` were made at (:func:`made_at`), sorted."""
+    return sorted({commit for cell in cells for commit in made_at(cell_record(cell))})
 
 
 def _train_minutes(record: RunRecord | None) -> dict[str, float | int | None]:
@@ -278,6 +287,8 @@ def _train_minutes(record: RunRecord | None) -> dict[str, float | int | None]:
     checkpoint ran its first ``resumed_from_step`` steps in earlier, untimed attempts, so ``train_timed_steps``
     says how many of its steps the minutes cover.
     """
+    if record is not None and "restored" in record.extra:
+        return dict(record.extra["restored"]["train_minutes"])
     trained_dir = None if record is None else record.extra.get("trained_dir")
     trained = None if trained_dir is None else read_record(Path(trained_dir))
     if trained is None:
@@ -307,6 +318,7 @@ def manifest(spec: FindingsSpec, cells: Mapping[str, Sequence[Cell]], command: s
                 "command": "python -m topomask.run " + " ".join(cell.overrides),
                 **_train_minutes(record),
                 "metrics": None if record is None else record.metrics,
+                "record_commits": made_at(record),
             })
     every = [c for group in cells.values() for c in group]
     return {"scale": spec.scale, "seeds": list(spec.seeds), "command": command,
@@ -354,7 +366,10 @@ def write_findings(spec: FindingsSpec, out_dir: Path, command: str,
                    composed: Mapping[str, list[Cell]] | None = None) -> dict[str, Any]:
     """Measure every claim of ``spec`` from the records and write ``<out_dir>/FINDINGS.md`` and
     ``manifest.json`` (atomically); ``composed``: sweep -> its cells, where already composed (composing is the slow
-    part). Returns ``{"paths", "results", "missing", "total"}``."""
+    part). Returns ``{"paths", "results", "missing", "total"}``.
+
+    The manifest keeps the records' key order (metrics as the evaluator wrote them, not sorted), since the tables'
+    CSV rows follow it: records restored from the manifest give the same tables, byte for byte."""
     tidy: dict[str, pd.DataFrame] = {}
     cells: dict[str, list[Cell]] = {}
     missing = 0
@@ -367,5 +382,5 @@ def write_findings(spec: FindingsSpec, out_dir: Path, command: str,
     md = findings_markdown(spec, results, command, content["record_commits"], missing, total)
     paths = {"md": write_bytes_atomic(out_dir / "FINDINGS.md", md.encode()),
              "manifest": write_bytes_atomic(out_dir / "manifest.json",
-                                            (json.dumps(content, indent=1, sort_keys=True) + "\n").encode())}
+                                            (json.dumps(content, indent=1) + "\n").encode())}
     return {"paths": paths, "results": results, "missing": missing, "total": total}

@@ -286,6 +286,12 @@ def predict_raw(
 def _load_trained(train_cfg: DictConfig, trained_dir: Path) -> pl.LightningModule:
     ckpt = last_checkpoint(trained_dir)
     if ckpt is None:
+        restored = read_record(trained_dir)
+        if restored is not None and "restored" in restored.extra:
+            raise FileNotFoundError(
+                f"{trained_dir}: a training restored from {restored.extra['restored']['manifest']} (records only, no "
+                "checkpoints/last.ckpt), so it cannot be evaluated under new settings; delete the folder to train it "
+                "again")
         raise FileNotFoundError(f"{trained_dir}: no checkpoints/last.ckpt to evaluate")
     module = builder(train_cfg, "module")(train_cfg)
     state = torch.load(ckpt, map_location="cpu", weights_only=True)
