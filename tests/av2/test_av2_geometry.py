@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
@@ -54,6 +54,7 @@ def test_se3_rejects_bad_shapes() -> None:
 @settings(max_examples=60, deadline=None)
 @given(arrays(np.float64, st.tuples(st.integers(2, 8), st.sampled_from([2, 3])), elements=finite),
        st.integers(2, 50))
+@example(np.array([[1.0, 0.0], [5.54514631e-283, 0.0], [0.0, 0.0]]), 2)  # a last step whose norm underflows to 0
 def test_interp_arc_equal_spacing_on_the_polyline(points: np.ndarray, t: int) -> None:
     total = polyline_lengths(points)[-1]
     out = interp_arc(t, points)

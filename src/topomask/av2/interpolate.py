@@ -15,11 +15,15 @@ NUM_CENTERLINE_INTERP_PTS = 10
 
 
 def _drop_repeated_points(points: np.ndarray) -> np.ndarray:
-    """Remove the end points of zero-length steps from an (N, D) polyline (the first point is always kept)."""
+    """Remove the end points of zero-length steps from an (N, D) polyline (the first point is always kept).
+
+    A step is zero-length when its two points are equal, compared coordinate by coordinate: its norm is no test,
+    since it underflows to 0 for steps below about 1e-154 and would drop a distinct last point.
+    """
     if len(points) < 2:
         return points
     keep = np.ones(len(points), dtype=bool)
-    keep[1:] = np.linalg.norm(np.diff(points, axis=0), axis=1) > 0
+    keep[1:] = np.any(np.diff(points, axis=0) != 0, axis=1)
     return points[keep]
 
 
