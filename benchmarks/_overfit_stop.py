@@ -1,9 +1,12 @@
-"""What the overfit benchmarks share: the stopping rule (stop once every target metric is reached) and the trainer."""
+"""What the overfit benchmarks share: the stopping rule (stop once every target metric is reached), the trainer and
+the optimiser options."""
 
 from __future__ import annotations
 
+import argparse
 import time
 from collections.abc import Mapping, Sequence
+from typing import Any
 
 import lightning.pytorch as pl
 
@@ -43,3 +46,18 @@ def overfit_trainer(max_steps: int, eval_every: int, stopper: StopWhenFitted) ->
                       enable_checkpointing=False, enable_progress_bar=False, enable_model_summary=False,
                       check_val_every_n_epoch=None, val_check_interval=eval_every, num_sanity_val_steps=0,
                       callbacks=[stopper])
+
+
+def add_optim_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--lr``, ``--encoder-lr-mult`` and ``--warmup-steps``: override the model preset's ``optim`` (default: the
+    preset's own values)."""
+    parser.add_argument("--lr", type=float, default=None, help="base learning rate (default: the preset's)")
+    parser.add_argument("--encoder-lr-mult", type=float, default=None,
+                        help="PV + BEV backbone learning-rate multiplier (default: the preset's)")
+    parser.add_argument("--warmup-steps", type=int, default=None, help="linear warm-up steps (default: the preset's)")
+
+
+def apply_optim_arguments(model: dict[str, Any], args: argparse.Namespace) -> dict[str, Any]:
+    """``model`` (a model preset as a dict) with the ``optim`` values that ``args`` sets replaced."""
+    given = {"lr": args.lr, "encoder_lr_mult": args.encoder_lr_mult, "warmup_steps": args.warmup_steps}
+    return {**model, "optim": {**model.get("optim", {}), **{k: v for k, v in given.items() if v is not None}}}

@@ -28,7 +28,7 @@ import lightning.pytorch as pl
 import torch
 from omegaconf import OmegaConf
 
-from _overfit_stop import StopWhenFitted, overfit_trainer
+from _overfit_stop import StopWhenFitted, add_optim_arguments, apply_optim_arguments, overfit_trainer
 from topomask.gt.build import build_dataset
 from topomask.gt.formats import read_collection, subsample_lines
 from topomask.harness.resolvers import CONF_DIR
@@ -76,6 +76,7 @@ def main() -> int:
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--max-lanes", type=int, default=12, help="centerlines per keyframe at most (20 queries)")
+    add_optim_arguments(parser)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     t0 = time.perf_counter()
@@ -94,7 +95,8 @@ def main() -> int:
     pl.seed_everything(args.seed, workers=True, verbose=False)
     te = load("te", "on")
     te["dn"]["enabled"] = args.dn == "on"
-    cfg = {"model": load("model", "tiny"), "attention": load("attention", "bda"), "matcher": load("matcher", "ml1m"),
+    model = apply_optim_arguments(load("model", "tiny"), args)
+    cfg = {"model": model, "attention": load("attention", "bda"), "matcher": load("matcher", "ml1m"),
            "heads": load("heads", "default"), "bev": {"preset": "tiny"}, "sensor": {"use_lidar": False}, "te": te}
     module = module_from_config(cfg)
     grid = module.bev_encoder.grid

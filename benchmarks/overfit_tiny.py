@@ -37,7 +37,7 @@ import torch
 from omegaconf import OmegaConf
 from scipy.linalg import block_diag
 
-from _overfit_stop import StopWhenFitted, overfit_trainer
+from _overfit_stop import StopWhenFitted, add_optim_arguments, apply_optim_arguments, overfit_trainer
 from topomask.baselines import predictions, submission, to_eval_points
 from topomask.gt.build import build_dataset
 from topomask.gt.formats import read_collection, subsample_lines
@@ -100,6 +100,7 @@ def main() -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--max-lanes", type=int, default=12,
                         help="centerlines per keyframe at most (the tiny preset has 20 queries)")
+    add_optim_arguments(parser)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     t0 = time.perf_counter()
@@ -113,7 +114,8 @@ def main() -> int:
           f"{[len(f['annotation']['lane_centerline']) for f in frames.values()]}", flush=True)
 
     pl.seed_everything(args.seed, workers=True, verbose=False)
-    cfg = {"model": load("model", "tiny"), "attention": load("attention", args.attention),
+    model = apply_optim_arguments(load("model", "tiny"), args)
+    cfg = {"model": model, "attention": load("attention", args.attention),
            "matcher": load("matcher", args.matcher), "heads": load("heads", "default"), "bev": {"preset": "tiny"},
            "sensor": {"use_lidar": False}}
     module = module_from_config(cfg)
