@@ -2,20 +2,23 @@
 
 Two optimisation steps only: this checks the wiring (world and GT built on first use, training,
 raw-output cache, Bezier / mask / fusion decoding, scoring in every topology mode, re-decoding
-without the network, report, pictures), not the scores.
+without the network, report, pictures), not the scores. The commands run in this process (their entry points
+with their arguments; no interpreter start-up of ~7 s each).
 """
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
 import topomask.report as report
+import topomask.viz as viz
+from tests.harness.toy_cli import InProcessRun, run_in_process
 
 # sensor=camera: the threshold table below pins it (a camera-only paper table); the recipe's default camera+LiDAR
 # path runs end to end through the harness in tests/test_generalization.py
@@ -24,17 +27,15 @@ ARGS = ["data=synthetic_tiny", "sensor=camera", "trainer.max_steps=2", "checkpoi
 METRICS = {"DET_l", "DET_l_ch", "TOP_ll", "OLS_l"}
 
 
-def _run(module: str, args: list[str], cwd: Path) -> subprocess.CompletedProcess:
+def _run(args: list[str], cwd: Path, monkeypatch: pytest.MonkeyPatch) -> InProcessRun:
+    """``python -m topomask.run <args>`` in ``cwd`` (runs and cache under it), in this process."""
     env = dict(os.environ, TOPOMASK_RUNS=str(cwd / "runs"), TOPOMASK_CACHE=str(cwd / "cache"))
-    proc = subprocess.run([sys.executable, "-m", module, *args], cwd=cwd, env=env, capture_output=True, text=True,
-                          timeout=900)
-    assert proc.returncode == 0, f"stdout:\n{proc.stdout[-4000:]}\nstderr:\n{proc.stderr[-4000:]}"
-    return proc
+    return run_in_process(args, cwd, monkeypatch, env=env)
 
 
 @pytest.mark.slow
 def test_tiny_run_on_the_real_stack(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    first = _run("topomask.run", ARGS, tmp_path)
+    first = _run(ARGS, tmp_path, monkeypatch)
     for word in ("bezier", "mask", "fusion", "v1.1", "remapped", "fixed", "OLS_l", "record"):
         assert word in first.stdout
     runs = tmp_path / "runs"
@@ -55,7 +56,7 @@ def test_tiny_run_on_the_real_stack(tmp_path: Path, monkeypatch: pytest.MonkeyPa
     # retrieval copies the nearest training frame's lanes: it matches lanes exactly where val overlaps train
     assert retrieval["DET_l"] > 0.0 or stats["overlap_5m"] == 0.0
 
-    _run("topomask.run", ["-m", "task=eval", "decode.tau=0.5,0.9", *ARGS], tmp_path)
+    _run(["-m", "task=eval", "decode.tau=0.5,0.9", *ARGS], tmp_path, monkeypatch)
     evals = [json.loads(p.read_text()) for p in runs.glob("train/*/eval/*/final_metrics.json")]
     redecoded = [e for e in evals if e["config"]["decode"]["tau"] in (0.5, 0.9)]
     assert len(redecoded) == 2 and all(e["network_batches"] == 0 for e in redecoded)
@@ -69,6 +70,8 @@ def test_tiny_run_on_the_real_stack(tmp_path: Path, monkeypatch: pytest.MonkeyPa
     linked = [line[line.index("(") + 1 : -1] for line in md.splitlines() if line.startswith("![")]
     assert len(linked) == 2 and all((tmp_path / "reports" / link).is_file() for link in linked)
 
-    pictures = _run("topomask.viz", [str(train_record.parent), "--output-type", "fusion", "--out", "figs"], tmp_path)
-    written = [tmp_path / line for line in pictures.stdout.split() if line.endswith(".png")]
+    pictures = io.StringIO()  # python -m topomask.viz <args>
+    with contextlib.redirect_stdout(pictures):
+        assert viz.main([str(train_record.parent), "--output-type", "fusion", "--out", "figs"]) == 0
+    written = [tmp_path / line for line in pictures.getvalue().split() if line.endswith(".png")]
     assert len(written) == 2 and all(p.stat().st_size > 1000 for p in written)

@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 
 import pytest
-from toy_cli import TOY, run_cli, toy_env
+from toy_cli import TOY, run_in_process, toy_env
 
 from topomask.harness.sweeps import sweep_cells
 from topomask.harness.tasks import TASKS
@@ -17,12 +17,13 @@ def test_threshold_sweep_re_decodes_cached_raw_outputs(tmp_path: Path, monkeypat
     env_extra = {"TOPOMASK_TOY_COUNTER": str(counter)}
     env = toy_env(tmp_path) | env_extra
 
-    run_cli(TOY, tmp_path, env=env)  # train + evaluate once: the only network pass
+    # the CLI in this process (no interpreter start-up): the network calls are counted in the file either way
+    run_in_process(TOY, tmp_path, monkeypatch, env=env)  # train + evaluate once: the only network pass
     first_pass = counter.read_text().splitlines()
     assert len(first_pass) == 4  # 16 val frames / batch 4
 
     sweep = ["-m", "task=eval", "decode.tau=0.1,0.3,0.5,0.7,0.9", *TOY]
-    run_cli(sweep, tmp_path, env=env)
+    run_in_process(sweep, tmp_path, monkeypatch, env=env)
     assert counter.read_text().splitlines() == first_pass  # zero network calls after the first
 
     records = [json.loads(p.read_text()) for p in (tmp_path / "runs").glob("train/*/eval/*/final_metrics.json")]
@@ -33,11 +34,8 @@ def test_threshold_sweep_re_decodes_cached_raw_outputs(tmp_path: Path, monkeypat
     mask_det = {r["config"]["decode"]["tau"]: r["metrics"]["mask"]["v1.1"]["DET_l"] for r in evals}
     assert len(set(mask_det.values())) > 1  # really re-decoded under each τ
 
-    # In process from here on (same composition as the CLI): a rerun skips every evaluation ...
-    for key, value in env.items():
-        monkeypatch.setenv(key, value)
-    monkeypatch.syspath_prepend(str(Path(__file__).parent))
-    monkeypatch.chdir(tmp_path)
+    # The tasks themselves from here on (same composition as the CLI; the environment and folder are still the
+    # runs'): a rerun skips every evaluation ...
     cells = sweep_cells(None, sweep[1:])
     assert [TASKS["eval"](c.cfg).action for c in cells] == ["skipped"] * 5
 

@@ -6,16 +6,16 @@ import json
 from pathlib import Path
 
 import pytest
-from toy_cli import TOY, run_cli
+from toy_cli import TOY, run_in_process
 
 import topomask.report as report
 
 
 def test_failed_job_is_reported_the_sweep_goes_on_and_a_rerun_retries(
-    tmp_path: Path, toy_runs: Path, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, toy_runs: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
     sweep = ["-m", "split=original,near,farA", "sensor=camera", "+toy.fail_split=near", *TOY]  # split_wise pins camera
-    proc = run_cli(sweep, tmp_path)
+    proc = run_in_process(sweep, tmp_path, monkeypatch)  # the CLI in this process: no interpreter start-up
     log = proc.stdout + proc.stderr
     assert "job split=near" in log and "toy failure requested for split near" in log
     assert "sweep summary: 2 done, 1 failed" in proc.stdout
@@ -36,7 +36,7 @@ def test_failed_job_is_reported_the_sweep_goes_on_and_a_rerun_retries(
         assert "missing" in lines[f"split={split}"].split()
     assert "== split_wise: 2/5 done" in out
 
-    rerun = run_cli([a for a in sweep if not a.startswith("+toy.fail_split")], tmp_path)
+    rerun = run_in_process([a for a in sweep if not a.startswith("+toy.fail_split")], tmp_path, monkeypatch)
     assert "sweep summary: 3 done" in rerun.stdout
     assert rerun.stdout.count("SKIP training") == 2
     assert not list(runs.glob("train/*/failed.json"))

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 from hydra.utils import instantiate
 from omegaconf import OmegaConf
-from toy_cli import TOY, run_cli
+from toy_cli import TOY, run_in_process
 
 from topomask.harness.records import RECORD_FILE
 from topomask.harness.sweeps import composer
@@ -58,15 +58,18 @@ def _records(runs: Path) -> dict[str, tuple]:
 
 
 @pytest.mark.slow
-def test_a_sweep_through_submitit_local_gives_the_basic_launchers_records(tmp_path: Path) -> None:
+def test_a_sweep_through_submitit_local_gives_the_basic_launchers_records(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """``-m split=original,near`` on the toy pipeline, once per launcher, each in a fresh folder: the same
-    prepare / train / eval records (paths, hashes, steps, metrics), and submitit ran the jobs (its job folders)."""
+    prepare / train / eval records (paths, hashes, steps, metrics), and submitit ran the jobs (its job folders).
+    The CLI runs in this process (no interpreter start-up); submitit runs each job in a process of its own."""
     cells = ["-m", "split=original,near", *TOY]
     found = {}
     for launcher in ("basic", "submitit_local"):
         where = tmp_path / launcher
         where.mkdir()
-        proc = run_cli([*cells, f"launcher={launcher}"], where)
+        proc = run_in_process([*cells, f"launcher={launcher}"], where, monkeypatch)
         assert "sweep summary: 2 done" in proc.stdout, proc.stdout[-2000:]
         found[launcher] = _records(where / "runs")
     assert len([p for p in found["basic"] if p.startswith("train/") and "/eval/" not in p]) == 2

@@ -12,7 +12,7 @@ import re
 from pathlib import Path
 
 import pytest
-from toy_cli import TOY, run_cli, toy_env
+from toy_cli import TOY, run_cli, run_in_process, toy_env
 
 from topomask.harness.jobs import prepare_dir
 from topomask.harness.raw_cache import RAW_DIR
@@ -40,12 +40,14 @@ def _files(root: Path) -> dict[str, tuple[int, int]]:
 
 
 @pytest.mark.parametrize("variable", list(RANK_ONE))
-def test_rank_one_trains_but_writes_no_record_attempt_or_data(tmp_path: Path, variable: str) -> None:
+def test_rank_one_trains_but_writes_no_record_attempt_or_data(tmp_path: Path, variable: str,
+                                                             monkeypatch: pytest.MonkeyPatch) -> None:
     """Rank 0 prepares; then rank 1 runs the training command: it trains (action ``trained (rank > 0: no
     record)``) and leaves no train or eval record, no ``attempts.json``, no raw-output cache, no failure or
     running marker, and the prepared data (records under ``runs/prepare``, everything under the cache) as it
-    found it."""
-    run_cli(["task=prepare", *TOY], tmp_path, env=_env(tmp_path, {}))
+    found it. Rank 0's prepare runs the CLI in this process (no interpreter start-up); rank 1's training is a
+    process of its own, as Lightning reads the rank from the environment when it is imported."""
+    run_in_process(["task=prepare", *TOY], tmp_path, monkeypatch, env=_env(tmp_path, {}))
     runs, cache = tmp_path / "runs", tmp_path / "cache"
     (prepared,) = runs.glob(f"prepare/*/{RECORD_FILE}")
     before = {"prepare": _files(runs / "prepare"), "cache": _files(cache) if cache.is_dir() else {},

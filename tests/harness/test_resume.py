@@ -1,4 +1,8 @@
-"""Acceptance: a 3-job sweep killed with SIGKILL mid second job resumes exactly on rerun."""
+"""Acceptance: a 3-job sweep killed with SIGKILL mid second job resumes exactly on rerun.
+
+The interrupted runs are processes of their own (they get the signal), slowed by ``TOPOMASK_TOY_STEP_SLEEP_S``
+(not a config key: the same hashes as unslowed runs) so the signal lands mid-job; the reruns and the clean
+reference sweep run the CLI in this process (no interpreter start-up), unslowed."""
 
 from __future__ import annotations
 
@@ -12,13 +16,18 @@ from pathlib import Path
 
 import pytest
 import torch
-from toy_cli import TOY, run_cli, toy_env
+from toy_cli import TOY, run_in_process, toy_env
 
 from topomask.harness.jobs import train_dir
 from topomask.harness.sweeps import sweep_cells
 
 # 8 batches per epoch; checkpoints at epoch ends, so a resumed run replays nothing.
-SWEEP = ["-m", "seed=0,1,2", *TOY, "trainer.max_steps=32", "checkpoint_every_n_steps=8", "+toy.step_sleep_s=0.08"]
+SWEEP = ["-m", "seed=0,1,2", *TOY, "trainer.max_steps=32", "checkpoint_every_n_steps=8"]
+
+
+def _slowed(tmp_path: Path, seconds: float) -> dict[str, str]:
+    """The toy environment with every optimisation step ``seconds`` longer."""
+    return toy_env(tmp_path) | {"TOPOMASK_TOY_STEP_SLEEP_S": str(seconds)}
 
 
 def _records(runs: Path) -> dict[str, dict]:
@@ -39,7 +48,7 @@ def test_sigkill_mid_second_job_then_rerun_skips_resumes_and_runs(
 
     proc = subprocess.Popen(
         [sys.executable, "-m", "topomask.run", *SWEEP],
-        cwd=tmp_path, env=toy_env(tmp_path), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        cwd=tmp_path, env=_slowed(tmp_path, 0.08), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
         start_new_session=True,
     )
     ckpt = dirs[1] / "checkpoints" / "last.ckpt"
@@ -57,7 +66,7 @@ def test_sigkill_mid_second_job_then_rerun_skips_resumes_and_runs(
     assert not (dirs[1] / "final_metrics.json").exists()
     assert not dirs[2].exists() or not (dirs[2] / "final_metrics.json").exists()
 
-    rerun = run_cli(SWEEP, tmp_path)
+    rerun = run_in_process(SWEEP, tmp_path, monkeypatch)
     records = _records(toy_runs)
     assert sorted(records) == sorted(d.name for d in dirs)  # no lost, no duplicate records
     first, second, third = (records[d.name] for d in dirs)
@@ -72,7 +81,7 @@ def test_sigkill_mid_second_job_then_rerun_skips_resumes_and_runs(
 
     clean = tmp_path / "clean"
     clean.mkdir()
-    run_cli(SWEEP, clean)
+    run_in_process(SWEEP, clean, monkeypatch)
     reference = _records(clean / "runs")
     assert sorted(reference) == sorted(records)  # same config hashes in both sweeps
     for key, record in records.items():
@@ -84,12 +93,14 @@ def test_sigkill_mid_second_job_then_rerun_skips_resumes_and_runs(
 
 
 @pytest.mark.slow
-def test_sigterm_saves_last_checkpoint_and_the_rerun_resumes_from_it(tmp_path: Path, toy_runs: Path) -> None:
+def test_sigterm_saves_last_checkpoint_and_the_rerun_resumes_from_it(
+    tmp_path: Path, toy_runs: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """Preemption: SIGTERM between periodic checkpoints still leaves a resumable last.ckpt."""
-    args = [*TOY, "trainer.max_steps=32", "checkpoint_every_n_steps=100", "+toy.step_sleep_s=0.1"]
+    args = [*TOY, "trainer.max_steps=32", "checkpoint_every_n_steps=100"]
     (cell,) = sweep_cells(None, args)
     job = train_dir(cell.cfg)
-    proc = subprocess.Popen([sys.executable, "-m", "topomask.run", *args], cwd=tmp_path, env=toy_env(tmp_path),
+    proc = subprocess.Popen([sys.executable, "-m", "topomask.run", *args], cwd=tmp_path, env=_slowed(tmp_path, 0.1),
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     metrics_csv = job / "logs" / "csv" / "attempt_1" / "metrics.csv"
     deadline = time.monotonic() + 240
@@ -110,6 +121,6 @@ def test_sigterm_saves_last_checkpoint_and_the_rerun_resumes_from_it(tmp_path: P
     assert not (job / "failed.json").exists() and not (job / "running.json").exists()
     assert not (job / "final_metrics.json").exists()
 
-    run_cli(args, tmp_path)
+    run_in_process(args, tmp_path, monkeypatch)
     record = json.loads((job / "final_metrics.json").read_text())
     assert record["resumed_from_step"] == stopped_at and record["steps"] == 32

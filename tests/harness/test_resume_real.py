@@ -5,11 +5,14 @@ after each, ends as the uninterrupted job does: the same batch keys, learning ra
 of every step (replayed steps included), the same final weights and AdamW state, the same record. Evaluation from
 the final checkpoint with the raw-output cache deleted runs the network and scores as the cached path.
 
-Each attempt is ``python -m topomask.run`` in a subprocess; a test-only callback (``resume_callbacks.BatchTrace``,
-added through the ``callbacks`` config group, not a training key) writes the per-step trace. The jobs share one
+Each attempt is ``python -m topomask.run``: those that get a signal in a process of their own, the others (the
+reference, the failing attempt, the last one, the evaluation) in the test's process, on one torch thread as the
+subprocesses (``OMP_NUM_THREADS=1``), which spares an interpreter start-up of ~7 s each. A test-only callback
+(``resume_callbacks.BatchTrace``, added through the ``callbacks`` config group, not a training key) writes the
+per-step trace. The jobs share one
 tiny world (built by the first) and run on one thread each; the interrupted one differs from the reference only in
 ``checkpoint_every_n_steps`` and callbacks, so it trains under the reference's hash. The three interruptions are
-attempts of one job (one process each) to keep the default suite short.
+attempts of one job to keep the default suite short.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ from typing import Any
 
 import pytest
 import torch
+from toy_cli import InProcessRun, run_in_process
 
 HERE = Path(__file__).resolve().parent
 MAX_STEPS = 16
@@ -47,10 +51,16 @@ def _args(trace: Path, *extra: str) -> list[str]:
     return [*BASE, "+callbacks.trace._target_=resume_callbacks.BatchTrace", f"+callbacks.trace.path={trace}", *extra]
 
 
-def _run(root: Path, job: str, args: list[str], check: bool = True) -> subprocess.CompletedProcess:
+def _run(root: Path, job: str, args: list[str], check: bool = True) -> InProcessRun:
+    """An attempt that gets no signal: ``python -m topomask.run`` in this process, on one torch thread."""
     (root / job).mkdir(parents=True, exist_ok=True)
-    proc = subprocess.run([sys.executable, "-m", "topomask.run", *args], cwd=root / job, env=_env(root, job),
-                          capture_output=True, text=True, timeout=TIMEOUT_S)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        with pytest.MonkeyPatch.context() as monkeypatch:
+            proc = run_in_process(args, root / job, monkeypatch, env=_env(root, job), check=False)
+    finally:
+        torch.set_num_threads(threads)
     if check:
         assert proc.returncode == 0, f"stdout:\n{proc.stdout[-4000:]}\nstderr:\n{proc.stderr[-4000:]}"
     return proc

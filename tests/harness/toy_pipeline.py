@@ -5,10 +5,12 @@ decoder / ground_truth / evaluator / baselines) with real training, real checkpo
 the harness's skip / resume / cache / record logic is exercised end to end in seconds. It stands in
 for topomask's own stack only in these tests.
 
-Extra config (``+toy.*``): ``step_sleep_s`` slows each optimisation step (kill test), ``fail_split`` makes the
+Extra config (``+toy.*``): ``step_sleep_s`` slows each optimisation step, ``fail_split`` makes the
 model builder raise for that split (failed-job test); the
 environment variable ``TOPOMASK_TOY_COUNTER`` names a file that gets one line per network batch in
-``predict_step`` (cache test).
+``predict_step`` (cache test), and ``TOPOMASK_TOY_STEP_SLEEP_S`` slows each step as ``step_sleep_s`` does (it
+overrides it) without being a config key: a run slowed that way to be signalled mid-job has the config hash of
+the unslowed rerun and reference runs (kill tests).
 """
 
 from __future__ import annotations
@@ -110,7 +112,8 @@ def datamodule(cfg: DictConfig) -> ToyDataModule:
 def module(cfg: DictConfig) -> ToyModule:
     if _toy(cfg, "fail_split", None) == cfg.split.name:
         raise RuntimeError(f"toy failure requested for split {cfg.split.name}")
-    return ToyModule(lr=float(_toy(cfg, "lr", 0.5)), step_sleep_s=float(_toy(cfg, "step_sleep_s", 0.0)))
+    step_sleep_s = float(os.environ.get("TOPOMASK_TOY_STEP_SLEEP_S", _toy(cfg, "step_sleep_s", 0.0)))
+    return ToyModule(lr=float(_toy(cfg, "lr", 0.5)), step_sleep_s=step_sleep_s)
 
 
 def decode(raw: dict[int, dict[str, np.ndarray]], output_type: str, decode: dict, cfg: DictConfig) -> dict:
