@@ -1,5 +1,6 @@
-"""Suite-wide settings: under pytest-xdist (``-n``, the default in pyproject's ``addopts``) each worker gets its
-share of the cores as torch / OpenMP threads, inherited by the trainings the tests start as subprocesses.
+"""Suite-wide settings. Under pytest-xdist (``-n``, the default in pyproject's ``addopts``) each worker gets its
+share of the cores as torch / OpenMP threads, inherited by the trainings the tests start as subprocesses, and the
+``slow`` tests are scheduled first.
 
 Two workers that each ran two OpenMP threads on this project's 2-core machines would oversubscribe the cores,
 and an oversubscribed OpenMP barrier makes a training step several times slower (docs/model.md, "Where a
@@ -25,3 +26,15 @@ _THREADS = _threads_per_worker()
 if _THREADS is not None:
     os.environ["OMP_NUM_THREADS"] = os.environ["MKL_NUM_THREADS"] = str(_THREADS)
     torch.set_num_threads(_THREADS)
+
+
+def pytest_collection_modifyitems(config, items: list) -> None:
+    """Schedule the ``training`` tests first, then the other ``slow`` ones, then the rest (a stable sort: the order
+    within each group is the collection order).
+
+    xdist's ``worksteal`` hands each worker a contiguous share of this list and lets an idle worker take half of
+    another's pending tail, so the long tests that start first overlap with the short ones, and what is left at the
+    end to balance is short. Collected last, a multi-minute training started when the other worker had nothing left
+    to steal, and the run waited for it alone.
+    """
+    items.sort(key=lambda item: (item.get_closest_marker("training") is None, item.get_closest_marker("slow") is None))

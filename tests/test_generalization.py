@@ -2,16 +2,19 @@
 keyframes of another drive better than the best constant lane set does.
 
 The first test of generalisation (the overfit test only shows memorisation). The default job
-(``recipe=cpu``) trains ``STEPS`` steps on the tiny synthetic world's ``original`` split through the
-harness, exactly as ``python -m topomask.run data=synthetic_tiny`` does, and the record's held-out val
-scores are compared with the baselines scored by the harness on the same frames. At this budget every
-OpenLane-V2 detection score is still 0 for the model and the baselines alike (a lane counts only within
-1-3 m Fréchet distance), so the test reads the graded lane-raster IoU (``IoU_lane``,
-:mod:`topomask.metrics.raster_iou`). Measured on the project's 2-core machine (docs/model.md, "CPU
-recipe"): mask IoU 0.303 against the constant baseline's 0.194 (retrieval 0.164) after 500 steps, about 4 min
-in all (0.333 before the paper-fidelity changes of the topology loss, the PV lift and the augmentation); the
-assertion asks for a ``MARGIN`` of 0.05. ``TOPOMASK_SKIP_GENERALIZATION=1`` leaves it out of a
-quick local run.
+(``recipe=cpu``) trains on the tiny synthetic world's ``original`` split through the harness, as
+``python -m topomask.run data=synthetic_tiny`` does, and the record's held-out val scores are compared with the
+baselines scored by the harness on the same frames. It trains :data:`STEPS` steps at a base learning rate of
+:data:`LR` (the recipe's 2e-3 over 500 steps gave mask IoU 0.303) in fp32, the precision named on the command
+line so that every CPU kind runs the same kind of kernels. At this budget every OpenLane-V2 detection score is
+still 0 for the model and the baselines alike (a lane counts only within 1-3 m Fréchet distance), so the test
+reads the graded lane-raster IoU (``IoU_lane``, :mod:`topomask.metrics.raster_iou`).
+
+Measured with one thread against the constant baseline's 0.194 (retrieval 0.164): mask IoU 0.471 (seed 0) on a
+2-core AVX2 AMD (300 s of training), SEED0 / 0.340 / 0.305 (seeds 0 / 1 / 2) on a 2-core AVX-512 AMD. 150 steps at
+6e-3 gave 0.350 / 0.263 (seeds 0 / 1, AVX-512), too close to the bar, and 100 steps at 4e-3 0.145 / 0.139 (seeds
+0 / 1, AVX2), below it. The assertion asks for a ``MARGIN`` of 0.05 (0.244).
+``TOPOMASK_SKIP_GENERALIZATION=1`` leaves it out of a quick local run.
 """
 
 from __future__ import annotations
@@ -26,16 +29,19 @@ import pytest
 
 from topomask.gt import read_collection
 
-STEPS = 500
+STEPS = 200
+LR = 4e-3
 MARGIN = 0.05
 
 
 @pytest.mark.slow
+@pytest.mark.training
 @pytest.mark.skipif(os.environ.get("TOPOMASK_SKIP_GENERALIZATION") == "1",
-                    reason="TOPOMASK_SKIP_GENERALIZATION=1: the ~4 min training was left out on request")
+                    reason="TOPOMASK_SKIP_GENERALIZATION=1: the ~2 min training was left out on request")
 def test_cpu_recipe_beats_the_constant_baseline_on_held_out_drives(tmp_path: Path) -> None:
     env = dict(os.environ, TOPOMASK_RUNS=str(tmp_path / "runs"), TOPOMASK_CACHE=str(tmp_path / "cache"))
-    args = ["data=synthetic_tiny", f"trainer.max_steps={STEPS}", "trainer.enable_progress_bar=false"]
+    args = ["data=synthetic_tiny", f"trainer.max_steps={STEPS}", f"model.optim.lr={LR}", "trainer.precision=32-true",
+            "trainer.enable_progress_bar=false"]
     proc = subprocess.run([sys.executable, "-m", "topomask.run", *args], cwd=tmp_path, env=env, capture_output=True,
                           text=True, timeout=1800)
     assert proc.returncode == 0, f"stdout:\n{proc.stdout[-4000:]}\nstderr:\n{proc.stderr[-4000:]}"

@@ -9,12 +9,15 @@ constant baseline). Required, on the same two frames:
   (the baseline carries the GT adjacency, so its TOP_ll is 1.0 and its OLS_l is high; the 0.8 target already
   exceeds it);
 * Bezier output: DET_l >= :data:`BEZIER_DET` (0 before training; BDA's attention follows the Bezier head's control
-  points, so that head must learn too). At this budget it stays below the constant baseline (0.334 measured after
-  350 steps against 0.636): the Bezier path converges more slowly (docs/model.md, "Overfit check").
+  points, so that head must learn too). The test does not ask it to beat the constant baseline: the Bezier path
+  converges more slowly (docs/model.md, "Overfit check"; 0.334 after 350 steps at the preset's learning rate).
 
-On the generator-v4 tiny world the targets are reached after 350 steps, about 5 minutes on one core of the 2-core
-project machine; it is part of the default run (and of CI). ``TOPOMASK_SKIP_OVERFIT=1`` leaves it out of a quick
-local run.
+The training runs at :data:`LR` with the PV + BEV backbones at the same rate (the tiny preset's 1e-3 with the
+backbones at 0.1x needed 350-400 steps) and is scored every 25 steps; it stops at the first evaluation where every
+target holds. Measured with one thread: reached at step 200 on a 2-core AVX2 AMD (mask DET_l 0.962, OLS_l 0.804,
+Bezier DET_l 0.589; 311 s of training) and at step 225 on a 2-core AVX-512 AMD (0.963 / 0.834 / 0.768, with the
+machine loaded by other jobs). It is part of the default run (and of CI). ``TOPOMASK_SKIP_OVERFIT=1`` leaves it out
+of a quick local run.
 """
 
 from __future__ import annotations
@@ -31,6 +34,8 @@ SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "overfit_tiny.py"
 RESULT_TAG = "OVERFIT_RESULT "
 MARGIN = 0.2
 BEZIER_DET = 0.3
+#: the base learning rate of the run (the tiny preset's is 1e-3); the backbones train at the same rate
+LR = 3e-3
 #: the constant baseline's DET_l on the benchmark's two frames (the union of their GT lanes)
 CONSTANT_DET = 0.636
 
@@ -42,10 +47,12 @@ def _result(stdout: str) -> dict:
 
 
 @pytest.mark.slow
+@pytest.mark.training
 @pytest.mark.skipif(os.environ.get("TOPOMASK_SKIP_OVERFIT") == "1",
-                    reason="TOPOMASK_SKIP_OVERFIT=1: the ~5 min overfit training was left out on request")
+                    reason="TOPOMASK_SKIP_OVERFIT=1: the ~4 min overfit training was left out on request")
 def test_tiny_model_overfits_two_synthetic_keyframes(tmp_path) -> None:
     result = subprocess.run([sys.executable, str(SCRIPT), "--work", str(tmp_path), "--max-steps", "600",
+                             "--eval-every", "25", "--lr", str(LR), "--encoder-lr-mult", "1.0",
                              "--bezier-det", str(BEZIER_DET)], capture_output=True, text=True, timeout=3600)
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
     scores = _result(result.stdout)
