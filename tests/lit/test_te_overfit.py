@@ -27,6 +27,7 @@ RESULT_TAG = "OVERFIT_TE_RESULT "
 
 
 @pytest.mark.slow
+@pytest.mark.training
 @pytest.mark.skipif(os.environ.get("TOPOMASK_SKIP_OVERFIT") == "1",
                     reason="TOPOMASK_SKIP_OVERFIT=1: the overfit training was left out on request")
 def test_te_branch_overfits_two_synthetic_keyframes(tmp_path) -> None:
