@@ -73,3 +73,32 @@ def test_a_table_is_one_run_command_and_one_report_command(tmp_path: Path) -> No
     assert done.returncode == 0, done.stderr
     md = (tmp_path / "reports" / "near_split_comparison.md").read_text()
     assert "TopoMaskV3 (M) (ours)" in md and "TopoNet †" in md
+
+
+def test_a_cell_composed_again_is_reused_as_a_copy_of_its_own(monkeypatch: pytest.MonkeyPatch) -> None:
+    """:func:`compose_cell` composes an override list once per process (while ``conf/`` is unchanged) and gives
+    every caller an equal config it may change without changing anyone else's."""
+    from omegaconf import OmegaConf, open_dict
+
+    from topomask.harness import sweeps
+    from topomask.harness.sweeps import compose_cell, composer
+
+    calls: list[tuple[str, ...]] = []
+    real = sweeps._compose
+    monkeypatch.setattr(sweeps, "_compose", lambda overrides: calls.append(tuple(overrides)) or real(overrides))
+    overrides = ["sweeps=split_wise", "split=near", "decode.tau=0.31"]  # composed by no other test
+    with composer():
+        first, second = compose_cell(overrides), compose_cell(overrides)
+    assert calls == [tuple(overrides)]
+    assert OmegaConf.to_yaml(first.cfg) == OmegaConf.to_yaml(second.cfg) and first.choices == second.choices
+    assert OmegaConf.is_struct(second.cfg) and first.cfg is not second.cfg
+    with open_dict(second.cfg):
+        second.cfg.decode.tau = 0.9
+    second.choices["split"] = "farA"
+    with composer():
+        third = compose_cell(overrides)
+    assert (third.cfg.decode.tau, third.choices["split"], first.cfg.decode.tau) == (0.31, "near", 0.31)
+    monkeypatch.setattr(sweeps, "_conf_state", lambda: (("a file of conf/ changed", 0, 0),))
+    with composer():
+        assert OmegaConf.to_yaml(compose_cell(overrides).cfg) == OmegaConf.to_yaml(first.cfg)
+    assert len(calls) == 2  # composed again
