@@ -223,12 +223,12 @@ def _table_spec(sweep: str) -> TableSpec:
     return replace(spec, where={}, baselines=tuple(BASELINE_TYPES))
 
 
-def sweep_tidy(spec: FindingsSpec, sweep: str, cells: list[Cell] | None = None
-               ) -> tuple[pd.DataFrame, list[Cell], list[Cell]]:
+def sweep_tidy(spec: FindingsSpec, sweep: str, cells: list[Cell] | None = None,
+               records: Sequence[RunRecord | None] | None = None) -> tuple[pd.DataFrame, list[Cell], list[Cell]]:
     """``(tidy rows of the records, every cell, cells without a record)`` of ``sweep`` in ``spec`` (``cells``: the
-    sweep's cells when already composed)."""
+    sweep's cells when already composed; ``records``: their records, in their order, when already read)."""
     cells = sweep_cells(sweep, spec.overrides(sweep)) if cells is None else cells
-    tidy, missing = collect(_table_spec(sweep), cells)
+    tidy, missing = collect(_table_spec(sweep), cells, records)
     return tidy, cells, missing
 
 
@@ -274,9 +274,11 @@ def made_at(record: RunRecord | None) -> list[str]:
     return [str(record.git["commit"])[:12] + ("-dirty" if record.git.get("dirty") else "")]
 
 
-def record_commits(cells: Sequence[Cell]) -> list[str]:
-    """The commits the records of ``cells`` were made at (:func:`made_at`), sorted."""
-    return sorted({commit for cell in cells for commit in made_at(cell_record(cell))})
+def record_commits(cells: Sequence[Cell], records: Sequence[RunRecord | None] | None = None) -> list[str]:
+    """The commits the records of ``cells`` were made at (:func:`made_at`), sorted (``records``: the cells' records,
+    in their order, where already read)."""
+    records = [cell_record(cell) for cell in cells] if records is None else records
+    return sorted({commit for record in records for commit in made_at(record)})
 
 
 def _train_minutes(record: RunRecord | None) -> dict[str, float | int | None]:
@@ -306,12 +308,16 @@ TRAIN_MINUTES_NOTE = ("train_wall_min and train_cpu_min: wall-clock and CPU minu
                       "checkpoint ran the others in earlier attempts, not timed); null for a cell without a training")
 
 
-def manifest(spec: FindingsSpec, cells: Mapping[str, Sequence[Cell]], command: str) -> dict[str, Any]:
-    """``manifest.json``'s content: every cell of every sweep of the set, with its exact command."""
+def manifest(spec: FindingsSpec, cells: Mapping[str, Sequence[Cell]], command: str,
+             records: Mapping[str, Sequence[RunRecord | None]] | None = None) -> dict[str, Any]:
+    """``manifest.json``'s content: every cell of every sweep of the set, with its exact command (``records``:
+    sweep -> its cells' records, in their order, where already read)."""
     rows = []
+    read: dict[str, Sequence[RunRecord | None]] = {
+        sweep: [cell_record(cell) for cell in group] if records is None or sweep not in records else records[sweep]
+        for sweep, group in cells.items()}
     for sweep, sweep_cells_ in cells.items():
-        for cell in sweep_cells_:
-            record = cell_record(cell)
+        for cell, record in zip(sweep_cells_, read[sweep], strict=True):
             rows.append({
                 "table": sweep,
                 "overrides": list(cell.overrides),
@@ -321,8 +327,9 @@ def manifest(spec: FindingsSpec, cells: Mapping[str, Sequence[Cell]], command: s
                 "record_commits": made_at(record),
             })
     every = [c for group in cells.values() for c in group]
-    return {"scale": spec.scale, "seeds": list(spec.seeds), "command": command,
-            "record_commits": record_commits(every), "train_minutes": TRAIN_MINUTES_NOTE, "cells": rows}
+    commits = record_commits(every, [record for group in read.values() for record in group])
+    return {"scale": spec.scale, "seeds": list(spec.seeds), "command": command, "record_commits": commits,
+            "train_minutes": TRAIN_MINUTES_NOTE, "cells": rows}
 
 
 def findings_markdown(spec: FindingsSpec, results: Mapping[str, list[EffectResult]], command: str,
@@ -363,22 +370,29 @@ def findings_markdown(spec: FindingsSpec, results: Mapping[str, list[EffectResul
 
 
 def write_findings(spec: FindingsSpec, out_dir: Path, command: str,
-                   composed: Mapping[str, list[Cell]] | None = None) -> dict[str, Any]:
+                   composed: Mapping[str, list[Cell]] | None = None,
+                   records: Mapping[str, Sequence[RunRecord | None]] | None = None) -> dict[str, Any]:
     """Measure every claim of ``spec`` from the records and write ``<out_dir>/FINDINGS.md`` and
     ``manifest.json`` (atomically); ``composed``: sweep -> its cells, where already composed (composing is the slow
-    part). Returns ``{"paths", "results", "missing", "total"}``.
+    part); ``records``: sweep -> those cells' records, in their order, where already read (each lookup hashes the
+    resolved config). Returns ``{"paths", "results", "missing", "total"}``.
 
     The manifest keeps the records' key order (metrics as the evaluator wrote them, not sorted), since the tables'
     CSV rows follow it: records restored from the manifest give the same tables, byte for byte."""
     tidy: dict[str, pd.DataFrame] = {}
     cells: dict[str, list[Cell]] = {}
+    read: dict[str, Sequence[RunRecord | None]] = {}
     missing = 0
     for sweep in spec.sweeps:
-        tidy[sweep], cells[sweep], lacking = sweep_tidy(spec, sweep, (composed or {}).get(sweep))
+        given_cells = (composed or {}).get(sweep)
+        cells[sweep] = sweep_cells(sweep, spec.overrides(sweep)) if given_cells is None else given_cells
+        given = (records or {}).get(sweep) if given_cells is not None else None
+        read[sweep] = [cell_record(cell) for cell in cells[sweep]] if given is None else given
+        tidy[sweep], _, lacking = sweep_tidy(spec, sweep, cells[sweep], read[sweep])
         missing += len(lacking)
     results = {claim.id: [measure(e, tidy[e.sweep], spec.seeds) for e in claim.effects] for claim in spec.claims}
     total = sum(len(c) for c in cells.values())
-    content = manifest(spec, cells, command)
+    content = manifest(spec, cells, command, read)
     md = findings_markdown(spec, results, command, content["record_commits"], missing, total)
     paths = {"md": write_bytes_atomic(out_dir / "FINDINGS.md", md.encode()),
              "manifest": write_bytes_atomic(out_dir / "manifest.json",

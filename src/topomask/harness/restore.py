@@ -32,7 +32,6 @@ from typing import Any, Final
 
 from omegaconf import OmegaConf
 
-from topomask.harness.hashing import eval_hash
 from topomask.harness.jobs import data_key, eval_dir, prepare_dir, train_dir
 from topomask.harness.records import RunRecord, read_record, write_record
 from topomask.harness.sweeps import Cell
@@ -152,7 +151,8 @@ def restore_records(manifest_path: Path, cells: Mapping[str, Sequence[Cell]], sc
             job, key = prepare_dir(cell.cfg), None
         else:
             trained = Path(cell.cfg.eval_run) if cell.cfg.get("eval_run") else train_dir(cell.cfg)
-            job, key = eval_dir(cell.cfg, trained), eval_hash(cell.cfg, trained.name)
+            job = eval_dir(cell.cfg, trained)
+            key = job.name  # eval_dir's last part is eval_hash(cell.cfg, trained.name)
         existing = read_record(job)
         if existing is not None:
             result.kept += 1

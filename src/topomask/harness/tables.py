@@ -23,6 +23,7 @@ import pandas as pd
 from omegaconf import DictConfig, OmegaConf
 
 from topomask.baselines import BASELINE_TYPES
+from topomask.harness.records import RunRecord
 from topomask.harness.status import cell_record
 from topomask.harness.sweeps import Cell
 
@@ -154,12 +155,14 @@ def record_rows(metrics: Mapping[str, Any], kind: str) -> list[dict[str, Any]]:
     return rows
 
 
-def collect(spec: TableSpec, cells: Sequence[Cell]) -> tuple[pd.DataFrame, list[Cell]]:
-    """Tidy frame of every record of ``cells`` that passes ``spec.where``, and the cells lacking one."""
+def collect(spec: TableSpec, cells: Sequence[Cell], records: Sequence[RunRecord | None] | None = None
+            ) -> tuple[pd.DataFrame, list[Cell]]:
+    """Tidy frame of every record of ``cells`` that passes ``spec.where``, and the cells lacking one (``records``:
+    the cells' records, in their order, where already read)."""
     rows: list[dict[str, Any]] = []
     missing: list[Cell] = []
-    for cell in cells:
-        record = cell_record(cell)
+    records = [cell_record(cell) for cell in cells] if records is None else records
+    for cell, record in zip(cells, records, strict=True):
         if record is None:
             missing.append(cell)
             continue
