@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from toy_cli import HERE, toy_env
 
 import topomask.report as report
 from topomask.harness.records import RunRecord, write_record
@@ -49,14 +50,33 @@ def _write_fixture(cells: list[Cell]) -> None:
         write_record(job, record)
 
 
+def _toy_environment(patch: pytest.MonkeyPatch, root: Path) -> None:
+    for key, value in toy_env(root).items():
+        patch.setenv(key, value)
+    patch.syspath_prepend(str(HERE))
+    patch.chdir(root)
+
+
+@pytest.fixture(scope="module")
+def fixture_records(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A folder whose ``runs/`` holds the fixture records and ``reports/`` the tables made from them. Made once per
+    module (and xdist worker): the tests only read both."""
+    root = tmp_path_factory.mktemp("fixture_records")
+    with pytest.MonkeyPatch.context() as patch:
+        _toy_environment(patch, root)
+        _write_fixture(sweep_cells("split_wise", ["seed=0,1"]))
+        _write_fixture(sweep_cells("metric_modes"))
+        out = root / "reports"
+        assert report.main(["sweeps=split_wise", "seed=0,1", "--out", str(out)]) == 0
+        assert report.main(["sweeps=metric_modes", "--out", str(out)]) == 0
+    return root
+
+
 @pytest.fixture
-def fixture_reports(toy_runs: Path, tmp_path: Path) -> Path:
-    _write_fixture(sweep_cells("split_wise", ["seed=0,1"]))
-    _write_fixture(sweep_cells("metric_modes"))
-    out = tmp_path / "reports"
-    assert report.main(["sweeps=split_wise", "seed=0,1", "--out", str(out)]) == 0
-    assert report.main(["sweeps=metric_modes", "--out", str(out)]) == 0
-    return out
+def fixture_reports(fixture_records: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """The tables of :func:`fixture_records`, in a toy environment whose run folders are the fixture's."""
+    _toy_environment(monkeypatch, fixture_records)
+    return fixture_records / "reports"
 
 
 @pytest.mark.parametrize("table", ["split_wise", "metric_modes"])

@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 from omegaconf import OmegaConf
 from test_findings import FINDINGS, _metrics
+from toy_cli import HERE, toy_env
 
 import topomask.findings as findings_cli
 import topomask.report as report
@@ -42,18 +43,35 @@ def _record_training_and_evaluations(cells: list[Cell]) -> None:
             extra={"trained_dir": str(trained)}))
 
 
+@pytest.fixture(scope="module")
+def committed_report(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """A findings file and its report written from the harness's records (``reports/``), the run folders then
+    deleted, as in a fresh clone. Made once per module (and xdist worker): the tests only read both files."""
+    root = tmp_path_factory.mktemp("committed")
+    with pytest.MonkeyPatch.context() as patch:
+        for key, value in toy_env(root).items():
+            patch.setenv(key, value)
+        patch.syspath_prepend(str(HERE))
+        patch.chdir(root)
+        findings = root / "findings.yaml"
+        findings.write_text(FINDINGS)
+        spec = FindingsSpec.load(findings)
+        cells = sweep_cells("split_wise", spec.overrides("split_wise"))
+        _record_training_and_evaluations(cells)
+        out = root / "reports"
+        assert report.main(["--findings", str(findings), "--out", str(out)]) == 0
+        shutil.rmtree(root / "runs")
+        assert count_done(cells) == 0
+    return findings, out
+
+
 @pytest.fixture
-def committed(toy_runs: Path, tmp_path: Path) -> tuple[Path, Path, list[Cell]]:
-    """A findings file, its report written from the harness's records (``reports/``), and its cells; then the run
-    folders deleted, as in a fresh clone."""
-    findings = tmp_path / "findings.yaml"
-    findings.write_text(FINDINGS)
-    spec = FindingsSpec.load(findings)
-    cells = sweep_cells("split_wise", spec.overrides("split_wise"))
-    _record_training_and_evaluations(cells)
-    out = tmp_path / "reports"
-    assert report.main(["--findings", str(findings), "--out", str(out)]) == 0
-    shutil.rmtree(toy_runs)
+def committed(committed_report: tuple[Path, Path], toy_runs: Path, tmp_path: Path) -> tuple[Path, Path, list[Cell]]:
+    """:func:`committed_report` (the report copied into this test's folder) and its cells, composed here, whose
+    run folders (this test's, empty) hold no record."""
+    findings, report_dir = committed_report
+    out = shutil.copytree(report_dir, tmp_path / "reports")
+    cells = sweep_cells("split_wise", FindingsSpec.load(findings).overrides("split_wise"))
     assert count_done(cells) == 0
     return findings, out, cells
 
