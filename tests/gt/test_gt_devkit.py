@@ -37,6 +37,7 @@ def gt_as_submission(gt: dict) -> dict:
             "institution / company": "-", "country / region": "DE", "results": results}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("real_gt", ["r50"], indirect=True)
 def test_collections_load_check_and_score_one_in_the_official_devkit(real_gt, tmp_path: Path) -> None:
     devkit_python()  # builds the side venv before the GT is needed, and fails (never skips) if it cannot

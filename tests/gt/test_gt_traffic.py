@@ -168,6 +168,7 @@ def _submission(gt: dict) -> dict:
     return sub
 
 
+@pytest.mark.slow
 def test_the_devkit_and_our_evaluator_score_the_te_gt_as_predictions_at_one(te_gt, tmp_path: Path) -> None:
     result, _ = te_gt
     frames = _te_frames(result)

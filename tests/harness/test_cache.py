@@ -12,6 +12,7 @@ from topomask.harness.sweeps import sweep_cells
 from topomask.harness.tasks import TASKS
 
 
+@pytest.mark.slow
 def test_threshold_sweep_re_decodes_cached_raw_outputs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     counter = tmp_path / "network_calls.txt"
     env_extra = {"TOPOMASK_TOY_COUNTER": str(counter)}

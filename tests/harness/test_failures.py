@@ -11,6 +11,7 @@ from toy_cli import TOY, run_in_process
 import topomask.report as report
 
 
+@pytest.mark.slow
 def test_failed_job_is_reported_the_sweep_goes_on_and_a_rerun_retries(
     tmp_path: Path, toy_runs: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:

@@ -39,6 +39,7 @@ def _files(root: Path) -> dict[str, tuple[int, int]]:
     return {str(p.relative_to(root)): (p.stat().st_size, p.stat().st_mtime_ns) for p in root.rglob("*") if p.is_file()}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("variable", list(RANK_ONE))
 def test_rank_one_trains_but_writes_no_record_attempt_or_data(tmp_path: Path, variable: str,
                                                              monkeypatch: pytest.MonkeyPatch) -> None:

@@ -21,6 +21,7 @@ def load(group: str, name: str) -> dict:
     return OmegaConf.to_container(OmegaConf.load(CONF_DIR / group / f"{name}.yaml"))
 
 
+@pytest.mark.slow
 def test_paper_preset_hyper_parameters_and_one_step() -> None:
     torch.manual_seed(0)
     cfg = {"model": load("model", "paper"), "attention": load("attention", "bda"), "matcher": load("matcher", "ml1m"),

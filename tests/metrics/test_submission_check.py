@@ -180,6 +180,7 @@ RULES = {  # name: (break the valid submission, the expected message's start)
 }
 
 
+@pytest.mark.slow
 def test_the_valid_submission_has_what_the_rules_need() -> None:
     sub = valid_submission()
     assert [len(frame(sub, k)["lane_centerline"]) for k in KEYS] == [3, 3]
