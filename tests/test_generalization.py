@@ -11,7 +11,7 @@ still 0 for the model and the baselines alike (a lane counts only within 1-3 m F
 reads the graded lane-raster IoU (``IoU_lane``, :mod:`topomask.metrics.raster_iou`).
 
 Measured with one thread against the constant baseline's 0.194 (retrieval 0.164): mask IoU 0.471 (seed 0) on a
-2-core AVX2 AMD (300 s of training), SEED0 / 0.340 / 0.305 (seeds 0 / 1 / 2) on a 2-core AVX-512 AMD. 150 steps at
+2-core AVX2 AMD (300 s of training), 0.314 / 0.340 / 0.305 (seeds 0 / 1 / 2) on a 2-core AVX-512 AMD. 150 steps at
 6e-3 gave 0.350 / 0.263 (seeds 0 / 1, AVX-512), too close to the bar, and 100 steps at 4e-3 0.145 / 0.139 (seeds
 0 / 1, AVX2), below it. The assertion asks for a ``MARGIN`` of 0.05 (0.244).
 ``TOPOMASK_SKIP_GENERALIZATION=1`` leaves it out of a quick local run.
