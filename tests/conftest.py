@@ -32,9 +32,9 @@ def pytest_collection_modifyitems(config, items: list) -> None:
     """Schedule the ``training`` tests first, then the other ``slow`` ones, then the rest (a stable sort: the order
     within each group is the collection order).
 
-    pyproject's ``--dist load --maxschedchunk 1`` gives each idle xdist worker the next test of this list, so the
-    trainings (minutes each) start at once on different workers, the other long tests follow, and the short tests
-    fill in at the end, where they balance the workers. Under ``worksteal``, which hands out contiguous shares of
-    the list, the worker given its head ran the three trainings back to back.
+    xdist's ``worksteal`` hands each worker a contiguous share of this list and lets an idle worker take half of
+    another's pending tail, so the long tests that start first overlap with the short ones, and what is left at the
+    end to balance is short. Collected last, a multi-minute training started when the other worker had nothing left
+    to steal, and the run waited for it alone.
     """
     items.sort(key=lambda item: (item.get_closest_marker("training") is None, item.get_closest_marker("slow") is None))
