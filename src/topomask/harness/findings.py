@@ -309,15 +309,12 @@ TRAIN_MINUTES_NOTE = ("train_wall_min and train_cpu_min: wall-clock and CPU minu
 
 
 def manifest(spec: FindingsSpec, cells: Mapping[str, Sequence[Cell]], command: str,
-             records: Mapping[str, Sequence[RunRecord | None]] | None = None) -> dict[str, Any]:
+             records: Mapping[str, Sequence[RunRecord | None]]) -> dict[str, Any]:
     """``manifest.json``'s content: every cell of every sweep of the set, with its exact command (``records``:
-    sweep -> its cells' records, in their order, where already read)."""
+    sweep -> its cells' records, in their order)."""
     rows = []
-    read: dict[str, Sequence[RunRecord | None]] = {
-        sweep: [cell_record(cell) for cell in group] if records is None or sweep not in records else records[sweep]
-        for sweep, group in cells.items()}
     for sweep, sweep_cells_ in cells.items():
-        for cell, record in zip(sweep_cells_, read[sweep], strict=True):
+        for cell, record in zip(sweep_cells_, records[sweep], strict=True):
             rows.append({
                 "table": sweep,
                 "overrides": list(cell.overrides),
@@ -327,7 +324,7 @@ def manifest(spec: FindingsSpec, cells: Mapping[str, Sequence[Cell]], command: s
                 "record_commits": made_at(record),
             })
     every = [c for group in cells.values() for c in group]
-    commits = record_commits(every, [record for group in read.values() for record in group])
+    commits = record_commits(every, [record for sweep in cells for record in records[sweep]])
     return {"scale": spec.scale, "seeds": list(spec.seeds), "command": command, "record_commits": commits,
             "train_minutes": TRAIN_MINUTES_NOTE, "cells": rows}
 
