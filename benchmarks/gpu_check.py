@@ -29,9 +29,11 @@ within ``--budget`` seconds (default 450; a section the budget no longer covers 
 * ``ddp``: the real harness, ``python -m topomask.run`` with ``trainer=ddp trainer.devices=2
   trainer.accelerator=cpu`` (gloo: one GPU cannot host two NCCL ranks) on the tiny synthetic world for 2 steps.
   Lightning's launcher starts rank 1 by re-running the command; ``benchmarks/rank_audit/sitecustomize.py`` logs
-  every file rank 1 opens for writing, renames onto, removes or makes under the runs folder. Passes when the run
-  succeeds, rank 1 ran, it wrote nothing there but Hydra's own job log (``*_ddp_process_1.log``, in the Hydra
-  output folder it shares with rank 0), and the training folder holds one attempt and a record of 2 steps.
+  every file rank 1 opens for writing, renames onto, removes or makes under the run's folder (its runs and its
+  data cache). Passes when the run succeeds, rank 1 ran, it wrote nothing there but Hydra's own job log
+  (``*_ddp_process_1.log``, in the Hydra output folder it shares with rank 0), and the training folder holds one
+  attempt and a record of 2 steps. The run's folder is temporary, or ``--ddp-work DIR`` (kept, for a look at
+  the record afterwards).
   Overrides beyond ``trainer=ddp``: no SLURM plugin (no SLURM here), no SyncBatchNorm (CPU modules cannot sync),
   fp32, no baselines, the Bezier output in topology v1.1 only; the strategy stays plain ``ddp``, so a parameter
   left out of the loss (DDP's "unused parameters" error) fails the section too.
@@ -332,9 +334,10 @@ def launch_ddp(root: Path, watched: Path) -> subprocess.CompletedProcess:
 def ddp_section(args: argparse.Namespace, sizes: Sizes) -> list[dict[str, Any]]:
     """Two-rank gloo DDP run of the real harness; rank 1 must write nothing (see the module docstring)."""
     with tempfile.TemporaryDirectory(prefix="gpu_check_ddp_") as tmp:
-        root = Path(tmp)
+        root = Path(tmp) if args.ddp_work is None else args.ddp_work
+        root.mkdir(parents=True, exist_ok=True)
         start = time.perf_counter()
-        proc = launch_ddp(root, root / "runs")
+        proc = launch_ddp(root, root)
         seconds = time.perf_counter() - start
         started, writes = rank_writes(root / "audit")
         attempts = [json.loads(p.read_text()) for p in (root / "runs").glob("train/*/attempts.json")]
@@ -344,7 +347,8 @@ def ddp_section(args: argparse.Namespace, sizes: Sizes) -> list[dict[str, Any]]:
     return [row("ddp", "2-rank gloo run of python -m topomask.run", seconds, "s", status="pass" if ran else "fail",
                 note=f"exit {proc.returncode}" + (f": {tail[0][:150]}" if tail else "")),
             row("ddp", "rank > 0 processes seen", started, status="pass" if started >= 1 else "fail"),
-            row("ddp", "files rank > 0 wrote under runs/", len(writes), status="pass" if not writes else "fail",
+            row("ddp", "files rank > 0 wrote under runs/ or cache/", len(writes),
+                status="pass" if not writes else "fail",
                 note="; ".join(writes)[:300] or "only Hydra's own job log"),
             row("ddp", "attempts / records / steps", f"{[len(a) for a in attempts]} / {len(records)} / "
                 f"{[r.get('steps') for r in records]}",
@@ -366,6 +370,8 @@ def worker_argv(section: str, args: argparse.Namespace) -> list[str]:
         argv.append("--tiny")
     if args.batch:
         argv += ["--batch", str(args.batch)]
+    if args.ddp_work is not None:
+        argv += ["--ddp-work", str(args.ddp_work)]
     return argv
 
 
@@ -444,6 +450,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                              "(default 450, inside the issue's 8 minutes; --tiny: 900)")
     parser.add_argument("--batch", type=int, default=None, help="training / decoder batch (default 8; --tiny: 1)")
     parser.add_argument("--out", type=Path, default=None, help="also write the table to FILE (.csv or .json)")
+    parser.add_argument("--ddp-work", type=Path, default=None,
+                        help="the ddp section's folder (runs/, cache/, audit/), kept (default: a temporary one)")
     parser.add_argument("--worker", choices=SECTIONS, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.device not in ("cpu", "cuda") and not args.device.startswith("cuda:"):

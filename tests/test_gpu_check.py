@@ -1,6 +1,12 @@
 """``benchmarks/gpu_check.py``: its CPU fallback (``--device cpu --tiny``) runs every section of the GPU check
 end to end, so the one-shot script cannot rot while no GPU is lent; plus its failure paths (a missing device, a
-section timeout) and the rank-write audit its DDP smoke relies on."""
+section timeout) and the rank-write audit its DDP smoke relies on.
+
+The CPU fallback's ``ddp`` section is also the suite's one real DDP run (issue 13): ``python -m topomask.run
+trainer=ddp trainer.accelerator=cpu trainer.devices=2`` on topomask's own stack (tiny synthetic world, gloo, 2
+steps) trains in two processes and leaves one record, written by rank 0, that states the global batch; rank 1
+writes nothing under the run's runs folder or data cache. The section's folder is kept (``--ddp-work``) so that
+the test reads the record itself."""
 
 from __future__ import annotations
 
@@ -13,7 +19,9 @@ from pathlib import Path
 
 import pytest
 
-from topomask.harness.tasks import global_rank
+from topomask.harness.raw_cache import RAW_DIR
+from topomask.harness.records import RECORD_FILE
+from topomask.harness.tasks import ATTEMPTS_FILE, global_rank
 
 REPO = Path(__file__).resolve().parents[1]
 SCRIPT = REPO / "benchmarks" / "gpu_check.py"
@@ -32,8 +40,8 @@ def value(rows: list[dict], section: str, metric: str) -> dict:
 
 @pytest.mark.slow
 def test_cpu_fallback_runs_every_section_and_passes(tmp_path: Path) -> None:
-    out = tmp_path / "table.json"
-    proc = run_check("--device", "cpu", "--tiny", "--timeout", "400", "--out", str(out))
+    out, ddp = tmp_path / "table.json", tmp_path / "ddp"
+    proc = run_check("--device", "cpu", "--tiny", "--timeout", "400", "--out", str(out), "--ddp-work", str(ddp))
     assert proc.returncode == 0, f"stdout:\n{proc.stdout[-5000:]}\nstderr:\n{proc.stderr[-3000:]}"
     assert "gpu_check: 0 failed" in proc.stdout and "bev.weights=null" in proc.stdout
     rows = json.loads(out.read_text())
@@ -47,8 +55,25 @@ def test_cpu_fallback_runs_every_section_and_passes(tmp_path: Path) -> None:
     assert value(rows, "bev_pool", "csr vs naive max rel. difference")["status"] == "pass"
     assert value(rows, "evaluator", "metrics in [0, 1], second run identical")["status"] == "pass"
     assert value(rows, "ddp", "rank > 0 processes seen")["value"] == "1"
-    assert value(rows, "ddp", "files rank > 0 wrote under runs/")["value"] == "0"
+    assert value(rows, "ddp", "files rank > 0 wrote under runs/ or cache/")["value"] == "0"
     assert value(rows, "ddp", "attempts / records / steps")["value"] == "[1] / 1 / [2]"
+    assert_one_ddp_record_from_rank_zero(ddp / "runs")
+
+
+def assert_one_ddp_record_from_rank_zero(runs: Path) -> None:
+    """The 2-rank run's folder: one training with one attempt, its record (2 steps, the DDP trainer, the global
+    batch split over 2 processes), its raw outputs and one eval record, and one prepare record."""
+    (job,) = runs.glob("train/*")
+    (attempts,) = [json.loads(p.read_text()) for p in runs.rglob(ATTEMPTS_FILE)]
+    assert len(attempts) == 1
+    record = json.loads((job / RECORD_FILE).read_text())
+    assert (record["kind"], record["steps"]) == ("train", 2)
+    trainer = record["config"]["trainer"]
+    assert (trainer["strategy"], trainer["devices"], trainer["accelerator"]) == ("ddp", 2, "cpu")
+    global_batch = record["config"]["data"]["global_batch_size"]
+    assert record["extra"]["batch"] == {"global": global_batch, "per_process": global_batch // 2, "processes": 2}
+    assert (job / RAW_DIR).is_dir() and len(list(job.glob(f"eval/*/{RECORD_FILE}"))) == 1
+    assert len(list(runs.glob(f"prepare/*/{RECORD_FILE}"))) == 1
 
 
 def test_missing_device_fails_the_run(tmp_path: Path) -> None:
