@@ -1,11 +1,10 @@
-# Lightning Trainer of the CPU recipe (recipe=cpu): bf16-mixed autocast where the CPU has bf16 matrix units
-# (Intel AMX / AVX512-BF16: bf16 convolutions run several times faster than fp32; the recipe step is 0.71x as
-# long, docs/model.md), fp32 where it has none (there a bf16 step took 8x as long as an fp32 one), as
-# topomask.harness.resolvers.cpu_precision reads /proc/cpuinfo; and the number of steps that fits the main job's
-# 15-minute budget on 2 AMX cores with the world included. The precision is a training key: runs made in bf16 and
-# in fp32 never share a record. Pin it with trainer.precision=bf16-mixed | 32-true.
+# Lightning Trainer of the CPU recipe (recipe=cpu): fp32 on every machine, so that one command trains the same
+# kind of kernels everywhere (a bf16 step takes 8x as long as an fp32 one on a CPU without bf16 units; on one
+# with them bf16 buys little: docs/measurements/cpu-precision.md), and the number of steps that fits the main
+# job's budget on 2 cores with the world included. The precision is a training key: runs made in bf16 and in
+# fp32 never share a record. Choose bf16 with trainer.precision=bf16-mixed.
 defaults:
   - cpu
   - _self_
-precision: ${topomask_cpu_precision:}
+precision: 32-true
 max_steps: 1500

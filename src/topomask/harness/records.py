@@ -19,6 +19,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Final
 
+from topomask.harness.machine import cpu_kind
 from topomask.io import write_json_atomic
 
 RECORD_FILE: Final[str] = "final_metrics.json"
@@ -150,14 +151,18 @@ def git_state(repo: Path) -> dict[str, Any]:
 
 
 def hardware_info() -> dict[str, Any]:
-    """Host, OS, Python / torch / CUDA versions, CPU count and GPU names."""
+    """Host, OS, CPU kind (:func:`topomask.harness.machine.cpu_kind`: the kernels a CPU run used), Python / torch /
+    numpy / CUDA versions, CPU count, torch threads and GPU names."""
+    import numpy
     import torch
 
     info: dict[str, Any] = {
         "host": socket.gethostname(),
         "platform": platform.platform(),
+        "cpu_kind": cpu_kind(),
         "python": platform.python_version(),
         "torch": torch.__version__,
+        "numpy": numpy.__version__,
         "cpu_count": os.cpu_count(),
         "torch_threads": torch.get_num_threads(),
         "cuda": torch.version.cuda,
