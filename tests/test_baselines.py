@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 
 from topomask.baselines import (
     BaselineInputError,
+    BaselineUnavailable,
     constant_submission,
     empty_submission,
     retrieval_submission,
@@ -202,7 +203,23 @@ def test_retrieval_without_a_train_frame_in_the_city_predicts_nothing() -> None:
     assert lanes == [] and topo.shape == (0, 0)
     assert sub["baseline"]["frames_without_train_city"] == 1
     alone = {("val", "w", "1"): val[("val", "w", "1")]}
-    assert evaluate(alone, retrieval_submission(alone, train, BOX))["DET_l"] == 0.0
+    with pytest.raises(BaselineUnavailable, match=r"city of a scored frame: scored cities \['BBB'\], training "
+                                                  r"cities \['AAA'\]"):
+        retrieval_submission(alone, train, BOX)
+
+
+def test_baselines_the_data_cannot_give_say_why() -> None:
+    """One training segment, no training frames: the constant and retrieval baselines cannot be made, and say so
+    (the job leaves them out of its record with that reason)."""
+    one_segment = {("train", "a", str(t)): frame(("train", "a", str(t)), ROAD, ROAD_TOPOLOGY) for t in range(4)}
+    with pytest.raises(BaselineUnavailable, match=r"needs training frames of at least 2 segments .*got 1"):
+        search_constant(one_segment)
+    with pytest.raises(BaselineUnavailable, match="got 0"):
+        search_constant({})
+    val = {("val", "v", "1"): as_val(frame(("val", "v", "1"), ROAD, ROAD_TOPOLOGY))}
+    with pytest.raises(BaselineUnavailable, match="retrieval baseline needs training frames, got none"):
+        retrieval_submission(val, {}, BOX)
+    assert issubclass(BaselineInputError, BaselineUnavailable)  # a frame without city or pose: left out too
 
 
 def test_frames_without_pose_or_city_fail_naming_the_frame_and_field() -> None:

@@ -21,6 +21,12 @@ for exactly the frames of the evaluation GT:
   still starts at its lane's start, the GT rule). A val frame whose city has no training frame gets no
   lanes. A pure memorisation baseline: high where val overlaps train, near zero on far splits.
 
+A baseline that cannot be made on the data at hand raises :class:`BaselineUnavailable`, whose message is the
+reason: the constant one with training frames of fewer than 2 segments, the retrieval one without training
+frames, with frames lacking ``meta_data.city`` (an OpenLane-V2 release names no city), or when no scored frame
+has a training frame in its city. A job leaves such a baseline out of its record, with the reason
+(:func:`topomask.harness.tasks.score_baselines`), and ends as usual.
+
 Training frames keep 201 points per lane and val frames 11 (``preprocess.py``); every lane predicted
 or scored here is brought to the val convention (201 points, then every 20th).
 """
@@ -48,7 +54,11 @@ EVAL_POINTS: Final[int] = (POINTS_PER_LINE - 1) // EVAL_POINT_INTERVAL + 1  # 11
 Evaluator = Callable[..., Mapping[str, Any]]
 
 
-class BaselineInputError(ValueError):
+class BaselineUnavailable(ValueError):
+    """A baseline cannot be made on the data at hand; the message says why (module docstring)."""
+
+
+class BaselineInputError(BaselineUnavailable):
     """A frame lacks what a baseline needs (pose, city); the message names the frame key and the field."""
 
 
@@ -210,14 +220,15 @@ def search_constant(
     of the same log (0.5 s apart, nearly the same GT).
 
     Raises:
-        ValueError: fewer than 2 training segments (the two sets need one each).
+        BaselineUnavailable: training frames of fewer than 2 segments (the two sets need one each).
     """
     start = time.perf_counter()
     evaluate = evaluator or _default_evaluator()
     keys = sorted(train)
     segments = sorted({key[1] for key in keys})
     if len(segments) < 2:
-        raise ValueError(f"the constant baseline needs training frames of at least 2 segments, got {len(segments)}")
+        raise BaselineUnavailable(f"the constant baseline needs training frames of at least 2 segments (one to "
+                                  f"draw candidates from, one to score them on), got {len(segments)}")
     pool = {segment: n % 2 for n, segment in enumerate(segments)}
     scored_pool = [k for k in keys if pool[k[1]] == 1]
     cand_pool = [k for k in keys if pool[k[1]] == 0]
@@ -333,9 +344,20 @@ def retrieval_submission(
     box: RangeBox,
     heading_weight_m: float = 0.0,
 ) -> dict[str, Any]:
-    """Per GT frame, the nearest same-city training frame's GT moved into its ego frame (module docstring)."""
+    """Per GT frame, the nearest same-city training frame's GT moved into its ego frame (module docstring).
+
+    Raises:
+        BaselineUnavailable: no training frames, a frame without ``meta_data.city`` (:class:`BaselineInputError`),
+            or no GT frame with a training frame in its city.
+    """
     start = time.perf_counter()
+    if not train:
+        raise BaselineUnavailable("the retrieval baseline needs training frames, got none")
     index = city_index(train)
+    cities = {frame_city(key, frame) for key, frame in gt.items()}
+    if gt and not cities & index.keys():
+        raise BaselineUnavailable(f"the retrieval baseline needs a training frame in the city of a scored frame: "
+                                  f"scored cities {sorted(cities)}, training cities {sorted(index)}")
     results: dict[Any, Any] = {}
     distances: list[float] = []
     no_city = 0

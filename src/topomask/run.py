@@ -47,7 +47,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     overrides = list(hydra_cfg.overrides.task)
     multirun = hydra_cfg.mode == RunMode.MULTIRUN
     validate(cfg, choices)
-    from topomask.harness.summary import results_table  # after validation: a refused config costs no torch import
+    from topomask.harness.summary import left_out_baselines, results_table  # after validation: no torch import
     from topomask.harness.tasks import TASKS, global_rank
 
     _apply_extras(cfg)
@@ -66,7 +66,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     if global_rank() == 0:  # a DDP rank > 0 shares rank 0's Hydra output folder
         write_json_atomic(Path(hydra_cfg.runtime.output_dir) / "job.json", summary)
     if cfg.task != "prepare" and result.record is not None:
-        print(results_table(result.record.metrics))
+        print(results_table(result.record.metrics, left_out_baselines(result.record.extra)))
     what = "submissions in" if cfg.task == "predict" else "record"
     print(f"[topomask] {result.action}: {what} {result.record_path}")
     return summary

@@ -22,6 +22,7 @@ from tests.olv2_release import build_release, collect_pickles, write_split_file
 from topomask.gt import read_collection
 from topomask.harness import stack
 from topomask.harness.records import read_record
+from topomask.harness.summary import left_out_baselines, results_table
 from topomask.harness.sweeps import compose_cell, composer
 from topomask.harness.tasks import TASKS
 from topomask.metrics import evaluate
@@ -170,3 +171,29 @@ def test_the_devkit_scores_our_submissions_as_we_do(releases: dict, trained: dic
         for metric in ("DET_l", "TOP_ll", "DET_l_ch"):
             assert ours[metric] == pytest.approx(theirs[metric], abs=1e-6), (path.name, metric, ours, theirs)
     assert theirs["DET_l"] > 0.3  # the noisy GT is scored, not a trivial zero
+
+
+def test_one_segment_per_part_trains_evaluates_and_predicts_leaving_out_what_it_cannot_give(tmp_path: Path) -> None:
+    """The smallest release (one train, one val, one test segment) runs the whole train -> eval -> predict path
+    with the recipe's baselines: the constant one needs 2 training segments, so it is left out of the record with
+    its reason, which the printed table shows; the empty and retrieval ones are scored as usual."""
+    release = build_release(tmp_path / "release", segments={"train": ["00492"], "val": ["10000"], "test": ["20000"]},
+                            seed=2)
+    common = [*(o for o in TINY if not o.startswith("baselines.")), f"data.root={release.root}",
+              f"paths.runs_dir={tmp_path / 'runs'}", f"paths.cache_dir={tmp_path / 'cache'}"]
+    with composer():
+        cfg = compose_cell(common).cfg
+        predict_cfg = compose_cell([*common, "task=predict", "predict.split=test", "submission.country=DE"]).cfg
+    assert list(cfg.baselines.types) == ["empty", "constant", "retrieval"]
+    run = TASKS["train"](cfg, [])
+    assert run.action == "trained" and run.record_path.is_file()
+    record = read_record(run.record_path.parent)
+    assert list(record.metrics) == ["bezier", "mask", "fusion", "empty", "retrieval"]
+    left_out = left_out_baselines(record.extra)
+    assert list(left_out) == ["constant"] and "at least 2 segments" in left_out["constant"]
+    printed = results_table(record.metrics, left_out)
+    assert "constant (baseline): left out, the constant baseline needs training frames of at least 2" in printed
+    TASKS["predict"](predict_cfg, [])
+    for output in ("bezier", "mask", "fusion"):
+        submission = load_submission(run.trained_dir / "submissions" / f"test-{output}.pkl")
+        assert {key[:2] for key in submission["results"]} == {("test", "20000")} and len(submission["results"]) == 2

@@ -271,14 +271,9 @@ def constant_choice(cfg: DictConfig) -> Any:
 def baselines(gt: Mapping[Any, Any], baseline_type: str, cfg: DictConfig) -> dict[str, Any]:
     """The submission of one baseline (``empty`` | ``constant`` | ``retrieval``, :mod:`topomask.baselines`)
     for the frames of ``gt`` (the ``ground_truth`` builder's frames, lane key already swapped; the training
-    frames get the same swap)."""
-    from topomask.baselines import (
-        BASELINE_TYPES,
-        BaselineInputError,
-        constant_submission,
-        empty_submission,
-        retrieval_submission,
-    )
+    frames get the same swap). Raises :class:`topomask.baselines.BaselineUnavailable` where the data cannot give
+    it."""
+    from topomask.baselines import BASELINE_TYPES, constant_submission, empty_submission, retrieval_submission
     from topomask.gt.ranges import get_range
 
     if baseline_type == "empty":
@@ -288,13 +283,8 @@ def baselines(gt: Mapping[Any, Any], baseline_type: str, cfg: DictConfig) -> dic
     if baseline_type == "retrieval":
         settings = _baseline_settings(cfg, "retrieval")
         train = _train_collection(dataset(cfg)["train"], cfg.data.representation, _cities(cfg) is not None)
-        try:
-            return retrieval_submission(gt, train, get_range(cfg.range.name),
-                                        heading_weight_m=float(settings.get("heading_weight_m", 0.0)))
-        except BaselineInputError as err:
-            others = [t for t in cfg.baselines.types if t != "retrieval"]
-            raise BaselineInputError(f"baseline retrieval: {err}; fix the data or leave the baseline out with "
-                                     f"baselines.types=[{','.join(others)}]") from err
+        return retrieval_submission(gt, train, get_range(cfg.range.name),
+                                    heading_weight_m=float(settings.get("heading_weight_m", 0.0)))
     raise ValueError(f"baselines.types: unknown baseline {baseline_type!r}; valid: {list(BASELINE_TYPES)}")
 
 

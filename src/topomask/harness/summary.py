@@ -11,12 +11,25 @@ from topomask.baselines import BASELINE_TYPES
 PRINTED_METRICS = ("DET_l", "DET_l_ch", "TOP_ll", "OLS_l", "DET_t", "TOP_lt", "OLS", "IoU_lane")
 
 
-def results_table(metrics: dict[str, dict[str, dict[str, Any]]]) -> str:
+def left_out_baselines(extra: dict[str, Any]) -> dict[str, str]:
+    """``{baseline: reason}`` of the baselines an eval record left out (its ``extra["baselines"]`` facts)."""
+    facts = extra.get("baselines") or {}
+    return {name: str(f["unavailable"]) for name, f in facts.items() if isinstance(f, dict) and "unavailable" in f}
+
+
+def results_table(metrics: dict[str, dict[str, dict[str, Any]]], left_out: dict[str, str] | None = None) -> str:
     """Rows: output type x topology mode, the learned outputs first, then the baselines (empty, constant,
     retrieval: :mod:`topomask.baselines`, scored on the same val frames); columns: DET_l, DET_l_ch,
     TOP_ll, OLS_l, then DET_t, TOP_lt, OLS and the lane-raster IoU ``IoU_lane`` where the record has them (the
     evaluator gives the first three only on GT with traffic elements) (x100, 1 decimal). Records without
-    baselines show the learned rows only."""
+    baselines show the learned rows only; each baseline in ``left_out`` (:func:`left_out_baselines`) gets a line
+    under the table with the reason the data could not give it."""
+    table = _metrics_table(metrics)
+    notes = [f"{name} (baseline): left out, {reason}" for name, reason in (left_out or {}).items()]
+    return "\n".join([table, *notes])
+
+
+def _metrics_table(metrics: dict[str, dict[str, dict[str, Any]]]) -> str:
     learned = [o for o in metrics if o not in BASELINE_TYPES]
     baselines = [o for o in BASELINE_TYPES if o in metrics]
     rows = []

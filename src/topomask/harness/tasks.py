@@ -307,7 +307,11 @@ def score_baselines(
 
     Returns ``(metrics[baseline][mode][metric], facts[baseline])``; the facts (what the builder put
     under its submission's ``baseline`` key, plus the seconds it took) go into the record's ``extra``.
+    A baseline the data cannot give (:class:`topomask.baselines.BaselineUnavailable`: one training segment, no
+    city, ...) gets no metrics and the facts ``{"unavailable": reason}``: the job goes on and writes its record.
     """
+    from topomask.baselines import BaselineUnavailable
+
     if not types:
         return {}, {}
     make = builder(cfg, "baselines")
@@ -316,7 +320,12 @@ def score_baselines(
     facts: dict[str, Any] = {}
     for name in tqdm(types, desc="baselines", unit="baseline", leave=False):
         start = time.perf_counter()
-        pred = make(gt, baseline_type=name, cfg=cfg)
+        try:
+            pred = make(gt, baseline_type=name, cfg=cfg)
+        except BaselineUnavailable as err:
+            facts[name] = {"unavailable": str(err)}
+            print(f"[topomask] baseline {name} left out: {err}")
+            continue
         built_s = time.perf_counter() - start
         for mode in cfg.topology.modes:
             result = evaluator(gt, pred, topology=mode)
@@ -368,6 +377,8 @@ def add_missing_baselines(cfg: DictConfig, job_dir: Path, record: RunRecord) -> 
         return record
     start = time.perf_counter()
     metrics, facts = score_baselines(cfg, builder(cfg, "ground_truth")(cfg), missing)
+    if not metrics:  # every missing baseline is still one the data cannot give: the record already says why
+        return record
     extra = dict(record.extra)
     extra["baselines"] = {**extra.get("baselines", {}), **facts}
     extra["baselines_added_at"] = time.time()
