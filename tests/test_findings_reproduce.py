@@ -1,15 +1,15 @@
-"""The committed findings reproduce (issue 15): the cheapest cell of ``reports/cpu/manifest.json``, rerun by its own
-command in an empty folder, gives exactly the metrics the manifest recorded (the determinism rule: same config and
-seed, same metrics on CPU).
+"""The committed findings reproduce (issue 15), checked the way a user checks them on another machine:
+``python -m topomask.findings conf/findings/cpu.yaml --verify CELL`` reruns the cheapest cell of
+``reports/cpu/manifest.json`` by its own command in an empty folder and compares it with the manifest
+(:mod:`topomask.harness.verify`).
 
-The cheapest cell is one without training (a ``task=prepare`` cell of the split statistics table): it still builds
-the default synthetic world and its GT from nothing, which takes a few minutes."""
+The cheapest cell is one without training (a ``task=prepare`` cell of the split statistics table), which must be
+exact on any machine: it still builds the default synthetic world and its GT from nothing (a minute or two)."""
 
 from __future__ import annotations
 
 import json
 import os
-import re
 import subprocess
 import sys
 from pathlib import Path
@@ -28,17 +28,14 @@ def _cheapest(cells: list[dict]) -> dict:
 
 
 @pytest.mark.slow
-def test_the_cheapest_findings_cell_reproduces_from_an_empty_folder(tmp_path: Path) -> None:
+def test_the_cheapest_findings_cell_verifies_exactly_from_an_empty_folder() -> None:
     assert MANIFEST.is_file(), f"{MANIFEST} is committed with the findings (python -m topomask.report --findings)"
     cell = _cheapest(json.loads(MANIFEST.read_text())["cells"])
+    assert cell["precision"] is None  # trains nothing: exact on every CPU kind
     env = {k: v for k, v in os.environ.items() if k not in ("TOPOMASK_RUNS", "TOPOMASK_CACHE")}
-    command = cell["command"].split()
-    assert command[:3] == ["python", "-m", "topomask.run"]
-    run = subprocess.run([sys.executable, *command[1:], "hydra.run.dir=hydra"], cwd=tmp_path, env=env,
-                         capture_output=True, text=True, timeout=1800)
-    assert run.returncode == 0, run.stderr[-3000:]
-    found = re.search(r"record (\S+final_metrics\.json)", run.stdout)
-    assert found, run.stdout[-2000:]
-    record = Path(found.group(1))
-    assert record.is_relative_to(tmp_path), record  # made here, from nothing, not found elsewhere
-    assert json.loads(record.read_text())["metrics"] == cell["metrics"]
+    run = subprocess.run([sys.executable, "-m", "topomask.findings", "conf/findings/cpu.yaml", "--verify",
+                          " ".join(cell["overrides"])], cwd=REPO, env=env, capture_output=True, text=True,
+                         timeout=1800)
+    assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
+    assert "[topomask] verify PASS (exact; cell made on avx2, rerun on " in run.stdout
+    assert "[topomask] verify: 1 of 1 cell(s) pass" in run.stdout

@@ -10,6 +10,11 @@
 # issue 15 uses them; every paper_source names the table's \label (= the sweep's report.paper_label).
 scale: cpu
 seeds: [0, 1, 2]
+# The CPU kind (topomask.harness.machine.cpu_kind) of the records made before records named theirs: every cell
+# committed in reports/cpu/ was trained and scored on the project's 2-core AVX2 AMD EPYC, in fp32 (the CPU recipe
+# resolved 32-true there), as the sessions that ran them noted. Their manifest rows state it; records made since
+# carry their own.
+unrecorded_cpu_kind: avx2
 # the findings sweep set: sweep name -> extra overrides (a list of strings) beyond "+scale=cpu seed=0,1,2";
 # overrides that cut cells for the compute budget go here and each cut is listed under `cuts`
 # sensor=camera_lidar replaces the paper tables' camera-only setting (see `deviations`) in every sweep but T4's

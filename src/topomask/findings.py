@@ -5,6 +5,7 @@
     python -m topomask.findings conf/findings/cpu.yaml --only metric_modes split_wise
     python -m topomask.findings conf/findings/cpu.yaml -- trainer.enable_progress_bar=False
     python -m topomask.findings conf/findings/cpu.yaml --restore reports/cpu/manifest.json   # records from a manifest
+    python -m topomask.findings conf/findings/cpu.yaml --verify 0 "sweeps=split_wise ... seed=1"   # rerun, compare
 
 Each sweep runs as its own ``python -m topomask.run sweeps=<name> +scale=<scale> seed=<seeds> <its overrides>``
 (:meth:`topomask.harness.findings.FindingsSpec.command`, the command ``manifest.json`` and ``--status`` name). So
@@ -19,6 +20,11 @@ the findings file's cells, so use it only for settings outside the hash, such as
 committed ``manifest.json`` has metrics for (:mod:`topomask.harness.restore`) and runs nothing: the report then
 regenerates from them, and a findings run trains only the cells the manifest lacks. It exits 1 when a record
 already on disk has other metrics than the manifest's.
+
+``--verify CELL...`` reruns manifest cells (each named by its index in the manifest's ``cells`` or by its
+overrides, as the manifest lists them) from an empty folder and compares each with its manifest row
+(:mod:`topomask.harness.verify`): exact on the CPU kind the cell was made on, within twice its seed spread on
+another; an effect verdict the rerun flips is reported. It exits 1 when a cell fails its rule.
 
 The sweeps run in the findings file's order, and trainings are shared across sweeps: a later sweep whose trainings
 an earlier one made re-decodes them only. Then ``python -m topomask.report --findings <file>`` writes the report.
@@ -115,6 +121,78 @@ def restore(spec: FindingsSpec, manifest: Path) -> int:
     return 1 if result.differ else 0
 
 
+def select_rows(rows: Sequence[dict], selectors: Sequence[str], manifest: Path) -> list[dict]:
+    """The manifest rows ``selectors`` name: an index into ``cells`` or a cell's overrides (space-separated, or its
+    whole command).
+
+    Raises:
+        ValueError: a selector that names no cell (naming the manifest).
+    """
+    chosen = []
+    for selector in selectors:
+        if selector.isdigit():
+            if int(selector) >= len(rows):
+                raise ValueError(f"--verify {selector}: {manifest} has cells 0..{len(rows) - 1}")
+            chosen.append(rows[int(selector)])
+            continue
+        words = selector.split()
+        words = words[3:] if words[:3] == ["python", "-m", "topomask.run"] else words
+        match = [r for r in rows if r["overrides"] == words or r["command"].split()[3:] == words]
+        if not match:
+            raise ValueError(f"--verify {selector!r}: no cell of {manifest} has these overrides (see its 'cells')")
+        chosen.append(match[0])
+    return chosen
+
+
+def rerun_metrics(row: dict, work: Path) -> dict:
+    """The metrics of ``row``'s cell rerun by its own overrides in the empty folder ``work`` (runs and caches
+    there; the child's progress goes to this process's stderr)."""
+    import json
+    import os
+    import re
+
+    env = dict(os.environ, TOPOMASK_RUNS=str(work / "runs"), TOPOMASK_CACHE=str(work / "cache"))
+    proc = subprocess.run([sys.executable, "-m", "topomask.run", *row["overrides"], f"hydra.run.dir={work / 'hydra'}"],
+                          cwd=work, env=env, stdout=subprocess.PIPE, text=True)
+    found = re.search(r"record (\S+final_metrics\.json)", proc.stdout)
+    if proc.returncode != 0 or not found:
+        raise RuntimeError(f"--verify: `{row['command']}` exited {proc.returncode} without a record:\n"
+                           f"{proc.stdout[-2000:]}")
+    return json.loads(Path(found.group(1)).read_text())["metrics"]
+
+
+def verify(spec: FindingsSpec, manifest: Path, selectors: Sequence[str]) -> int:
+    """``--verify``: rerun the named cells and compare them with ``manifest`` (module docstring)."""
+    import tempfile
+
+    from topomask.harness.findings import manifest_verdicts
+    from topomask.harness.machine import cpu_kind
+    from topomask.harness.restore import load_manifest
+    from topomask.harness.sweeps import sweep_cells
+    from topomask.harness.verify import check_cell, check_lines
+
+    rows = load_manifest(manifest)["cells"]
+    chosen = select_rows(rows, selectors, manifest)
+    kind = cpu_kind()
+    failed = 0
+    effect_sweeps = {e.sweep for claim in spec.claims for e in claim.effects}
+    for row in chosen:
+        with tempfile.TemporaryDirectory(prefix="topomask-verify-") as tmp:
+            rerun = rerun_metrics(row, Path(tmp))
+        check = check_cell(row, rows, rerun, kind)
+        failed += not check.passed
+        print("\n".join(check_lines(check)), flush=True)
+        if row["table"] in effect_sweeps:
+            cells = {sweep: sweep_cells(sweep, spec.overrides(sweep)) for sweep in effect_sweeps}
+            before = manifest_verdicts(spec, cells, rows)
+            after = manifest_verdicts(spec, cells, rows, {tuple(row["overrides"]): rerun})
+            flips = [f"{name}: {before[name]} -> {after[name]}" for name in before if before[name] != after[name]]
+            print("\n".join(f"  verdict flipped by the rerun: {f}" for f in flips) if flips
+                  else "  no effect verdict changes with the rerun's metrics", flush=True)
+    print(f"[topomask] verify: {len(chosen) - failed} of {len(chosen)} cell(s) pass on this {kind} CPU")
+    return 1 if failed else 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m topomask.findings", description=__doc__.split("\n")[0])
     parser.add_argument("findings", type=Path, help="a findings file, e.g. conf/findings/cpu.yaml")
@@ -122,6 +200,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--dry-run", action="store_true", help="print each sweep's command, run nothing")
     parser.add_argument("--restore", type=Path, default=None, metavar="MANIFEST",
                         help="write the records of a committed manifest.json for cells without one, run nothing")
+    parser.add_argument("--verify", nargs="+", default=None, metavar="CELL",
+                        help="rerun these manifest cells (index or overrides) from an empty folder and compare")
+    parser.add_argument("--manifest", type=Path, default=None,
+                        help="the manifest --verify compares with (default: reports/<scale>/manifest.json)")
     parser.epilog = "Overrides after -- are appended to every sweep's command."
     argv = list(sys.argv[1:] if argv is None else argv)
     extra = argv[argv.index("--") + 1:] if "--" in argv else []
@@ -136,6 +218,14 @@ def main(argv: list[str] | None = None) -> int:
         try:
             return restore(spec, args.restore)
         except ManifestError as err:
+            parser.error(str(err))
+    if args.verify is not None:
+        from topomask.harness.restore import ManifestError
+
+        manifest = args.manifest or Path("reports") / spec.scale / "manifest.json"
+        try:
+            return verify(spec, manifest, args.verify)
+        except (ManifestError, ValueError) as err:
             parser.error(str(err))
     try:
         sweeps = selected_sweeps(spec, args.only)

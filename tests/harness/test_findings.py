@@ -16,6 +16,7 @@ from topomask.harness.findings import (
     claim_verdict,
     effect_verdict,
     interval,
+    manifest_verdicts,
     measure,
     sweep_tidy,
 )
@@ -83,7 +84,7 @@ def _write_records(cells: list[Cell], skip: int = 0) -> None:
         job = cell_record_dir(cell)
         record = RunRecord(kind="eval", config_hash=job.name, config={}, seed=int(cell.cfg.seed),
                            git={"commit": "0123456789abcdef", "dirty": False}, metrics=_metrics(cell), timings_s={},
-                           hardware={})
+                           hardware={"cpu_kind": "amx"})
         write_record(job, record)
 
 
@@ -166,7 +167,10 @@ def test_report_writes_findings_manifest_and_tables_and_regenerates_them_bytewis
     manifest = json.loads(first["manifest.json"])
     assert manifest["scale"] == "cpu" and len(manifest["cells"]) == 9
     cell = manifest["cells"][0]
-    assert cell["command"] == "python -m topomask.run " + " ".join(cell["overrides"])
+    precision = str(sweep_cells("split_wise", spec.overrides("split_wise"))[0].cfg.trainer.precision)
+    assert (cell["precision"], cell["cpu_kind"]) == (precision, "amx")  # the record's CPU kind
+    assert cell["command"] == " ".join(["python -m topomask.run", *cell["overrides"], f"trainer.precision={precision}"])
+    assert f"| split_wise | {precision} | amx | 9 |" in md and "**Verifying on another machine.**" in md
     assert "+scale=cpu" in cell["overrides"] and cell["metrics"]["mask"]["remapped"]["OLS_l"] == pytest.approx(0.42)
 
 
@@ -204,3 +208,22 @@ def test_manifest_train_minutes_say_which_steps_they_cover(findings_file: Path, 
     first, second = manifest["cells"][:2]
     assert (first["train_wall_min"], first["train_cpu_min"], first["train_timed_steps"]) == (10.0, 19.5, timed)
     assert (second["train_wall_min"], second["train_cpu_min"], second["train_timed_steps"]) == (None, None, None)
+
+
+def test_verdicts_from_the_manifest_and_a_rerun_that_flips_one(findings_file: Path, tmp_path: Path) -> None:
+    """``--verify``'s flip check: the verdicts measured from the manifest's rows are FINDINGS.md's, and a rerun cell
+    whose metrics differ enough changes the verdict of the effects that read it."""
+    spec = FindingsSpec.load(findings_file)
+    cells = {"split_wise": sweep_cells("split_wise", spec.overrides("split_wise"))}
+    _write_records(cells["split_wise"])
+    out = tmp_path / "reports"
+    assert report.main(["--findings", str(findings_file), "--out", str(out)]) == 0
+    rows = json.loads((out / "manifest.json").read_text())["cells"]
+    before = manifest_verdicts(spec, cells, rows)
+    assert before["overlap: original - near"] == "reproduced" and before["overlap: near - farA"] == "reproduced"
+    (near0,) = [r for r in rows if "split=near" in r["overrides"] and "seed=0" in r["overrides"]]
+    rerun = json.loads(json.dumps(near0["metrics"]))
+    rerun["mask"]["remapped"]["OLS_l"] = 0.9  # far above original's 0.42: near - original turns positive on seed 0
+    after = manifest_verdicts(spec, cells, rows, {tuple(near0["overrides"]): rerun})
+    assert after["overlap: original - near"] == "inconclusive"
+    assert after["reversed: farA - original"] == before["reversed: farA - original"]  # it reads no near cell

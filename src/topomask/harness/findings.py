@@ -22,11 +22,12 @@ FINDINGS.md too):
   otherwise.
 
 :func:`write_findings` writes ``FINDINGS.md`` and ``manifest.json`` (every cell: its table, overrides, the exact
-command that makes it from an empty folder, its training minutes, its recorded metrics, the commits its record was
-made at) from the records alone, so regenerating them from the same records gives the same bytes. Both name the
-command that produced them and the commits the records were made at (never the commit of the report run, which
-would change the bytes). The manifest holds everything the report reads from a record, so a checkout without the
-run folders restores the records from it (:mod:`topomask.harness.restore`) and regenerates the same files.
+command that makes it from an empty folder (naming its precision), its precision and the CPU kind its record was
+made on, its training minutes, its recorded metrics, the commits its record was made at) from the records alone, so
+regenerating them from the same records gives the same bytes. Both name the command that produced them and the
+commits the records were made at (never the commit of the report run, which would change the bytes). The manifest
+holds everything the report reads from a record, so a checkout without the run folders restores the records from it
+(:mod:`topomask.harness.restore`) and regenerates the same files.
 """
 
 from __future__ import annotations
@@ -116,6 +117,7 @@ class FindingsSpec:
     cuts: tuple[str, ...] = ()
     deviations: tuple[str, ...] = ()
     source: str = ""
+    unrecorded_cpu_kind: str = "unknown"
 
     @classmethod
     def load(cls, path: str | Path) -> FindingsSpec:
@@ -151,7 +153,7 @@ class FindingsSpec:
         return cls(scale=str(data["scale"]), seeds=tuple(int(s) for s in data["seeds"]),
                    sweeps={str(k): _overrides(v) for k, v in data["sweeps"].items()}, claims=tuple(claims),
                    cuts=tuple(data.get("cuts") or ()), deviations=tuple(data.get("deviations") or ()),
-                   source=str(path))
+                   source=str(path), unrecorded_cpu_kind=str(data.get("unrecorded_cpu_kind", "unknown")))
 
     def overrides(self, sweep: str) -> list[str]:
         """The command-line overrides of ``sweep`` in this findings set (``+scale``, seeds, cuts); a sweep of
@@ -308,17 +310,48 @@ TRAIN_MINUTES_NOTE = ("train_wall_min and train_cpu_min: wall-clock and CPU minu
                       "checkpoint ran the others in earlier attempts, not timed); null for a cell without a training")
 
 
+def cell_precision(cell: Cell, record: RunRecord | None) -> str | None:
+    """The training precision of ``cell`` (its record's resolved ``trainer.precision``, else the composed one);
+    None for a cell that trains nothing (``task=prepare``)."""
+    if cell.cfg.get("task") == "prepare":
+        return None
+    trainer = (record.config.get("trainer") or {}) if record is not None else {}
+    return str(trainer.get("precision") or cell.cfg.trainer.precision)
+
+
+def record_cpu_kind(spec: FindingsSpec, record: RunRecord | None) -> str | None:
+    """The CPU kind ``record`` was made on: its own (``hardware.cpu_kind``), the manifest's for a restored record,
+    else the findings file's ``unrecorded_cpu_kind`` (records made before records named it); None without a
+    record."""
+    if record is None:
+        return None
+    if "restored" in record.extra and record.extra["restored"].get("cpu_kind"):
+        return str(record.extra["restored"]["cpu_kind"])
+    return str(record.hardware.get("cpu_kind") or spec.unrecorded_cpu_kind)
+
+
+def cell_command(cell: Cell, precision: str | None) -> str:
+    """The command that reruns ``cell``, naming its precision (a training key the CPU recipe could set
+    otherwise on another version) unless its overrides already do."""
+    named = any(o.startswith("trainer.precision=") for o in cell.overrides)
+    extra = [] if precision is None or named else [f"trainer.precision={precision}"]
+    return " ".join(["python -m topomask.run", *cell.overrides, *extra])
+
+
 def manifest(spec: FindingsSpec, cells: Mapping[str, Sequence[Cell]], command: str,
              records: Mapping[str, Sequence[RunRecord | None]]) -> dict[str, Any]:
-    """``manifest.json``'s content: every cell of every sweep of the set, with its exact command (``records``:
-    sweep -> its cells' records, in their order)."""
+    """``manifest.json``'s content: every cell of every sweep of the set, with its exact command, its precision
+    and the CPU kind its record was made on (``records``: sweep -> its cells' records, in their order)."""
     rows = []
     for sweep, sweep_cells_ in cells.items():
         for cell, record in zip(sweep_cells_, records[sweep], strict=True):
+            precision = cell_precision(cell, record)
             rows.append({
                 "table": sweep,
                 "overrides": list(cell.overrides),
-                "command": "python -m topomask.run " + " ".join(cell.overrides),
+                "command": cell_command(cell, precision),
+                "precision": precision,
+                "cpu_kind": record_cpu_kind(spec, record),
                 **_train_minutes(record),
                 "metrics": None if record is None else record.metrics,
                 "record_commits": made_at(record),
@@ -329,9 +362,33 @@ def manifest(spec: FindingsSpec, cells: Mapping[str, Sequence[Cell]], command: s
             "train_minutes": TRAIN_MINUTES_NOTE, "cells": rows}
 
 
+VERIFY_RULE = (
+    "`python -m topomask.findings <findings file> --verify CELL...` reruns cells from an empty folder and compares "
+    "them with the manifest. On the CPU kind a cell was made on (or for a cell that trains nothing) the rerun must "
+    "be **exact**, bit for bit: the determinism rule. On another CPU kind the fp32 kernels sum in another order and "
+    "a training drifts, so there the claim is only that every metric lies **within** twice the sample standard "
+    "deviation of that cell over its seeds; the rerun's metrics also replace the cell's in the effects, and a "
+    "verdict that changes is reported as a flip.")
+
+
+def made_where(rows: Sequence[Mapping[str, Any]]) -> list[str]:
+    """FINDINGS.md's table of where the cells were made: per table, its recorded cells by precision and CPU
+    kind."""
+    counts: dict[tuple[str, str, str], int] = {}
+    for row in rows:
+        if row.get("metrics") is None:
+            continue
+        key = (str(row["table"]), str(row.get("precision") or "none (no training)"), str(row.get("cpu_kind")))
+        counts[key] = counts.get(key, 0) + 1
+    lines = ["| table | precision | CPU kind | cells |", "|---|---|---|---|"]
+    return lines + [f"| {table} | {precision} | {kind} | {n} |" for (table, precision, kind), n in counts.items()]
+
+
 def findings_markdown(spec: FindingsSpec, results: Mapping[str, list[EffectResult]], command: str,
-                      commits: Sequence[str], missing: int, total: int) -> str:
-    """``FINDINGS.md``: per claim the paper's numbers, ours with their intervals, and the verdicts."""
+                      commits: Sequence[str], missing: int, total: int,
+                      rows: Sequence[Mapping[str, Any]] = ()) -> str:
+    """``FINDINGS.md``: per claim the paper's numbers, ours with their intervals, and the verdicts; then where
+    the cells were made (``rows``: the manifest's cells) and how to verify them on another machine."""
     lines = [f"# The paper's findings at {spec.scale.upper()} scale", "",
              f"Generated by `{command}` from the run records (made at commit(s) "
              f"{', '.join(commits) or 'none yet'}); every number is x100, mean over seeds {list(spec.seeds)}, with "
@@ -363,7 +420,42 @@ def findings_markdown(spec: FindingsSpec, results: Mapping[str, list[EffectResul
         sources = [r.effect.paper_source for r in results[claim.id] if r.effect.paper_source]
         if sources:
             lines += ["", "Paper numbers: " + "; ".join(dict.fromkeys(sources)) + "."]
+    lines += ["", "## Where the cells were made", "",
+              "Each cell's precision and the CPU kind (`topomask.harness.machine.cpu_kind`: the instruction-set "
+              "class that decides the kernels) its record was made on; `manifest.json` gives them per cell.", "",
+              *made_where(rows), "", "**Verifying on another machine.** " + VERIFY_RULE]
     return "\n".join(lines) + "\n"
+
+
+def measure_claims(spec: FindingsSpec, tidy: Mapping[str, pd.DataFrame]) -> dict[str, list[EffectResult]]:
+    """Every claim's effects measured on ``tidy`` (sweep -> its tidy rows)."""
+    return {claim.id: [measure(e, tidy[e.sweep], spec.seeds) for e in claim.effects] for claim in spec.claims}
+
+
+@dataclass(frozen=True)
+class ManifestRecord:
+    """The part of a record the tables read (its kind and metrics), taken from a manifest row."""
+
+    kind: str
+    metrics: dict[str, Any]
+
+
+def manifest_verdicts(spec: FindingsSpec, cells: Mapping[str, Sequence[Cell]], rows: Sequence[Mapping[str, Any]],
+                      replaced: Mapping[tuple[str, ...], Mapping[str, Any]] | None = None) -> dict[str, str]:
+    """``{"<claim id>: <effect name>": verdict}`` measured from a manifest's ``rows`` for the cells of the effects'
+    sweeps (``cells``: sweep -> its composed cells), with the metrics of the cells whose overrides are keys of
+    ``replaced`` taken from there instead (a cell rerun elsewhere)."""
+    by_overrides = {tuple(r["overrides"]): r for r in rows}
+    tidy: dict[str, pd.DataFrame] = {}
+    for sweep in {e.sweep for claim in spec.claims for e in claim.effects}:
+        records: list[ManifestRecord | None] = []
+        for cell in cells[sweep]:
+            row = by_overrides.get(tuple(cell.overrides))
+            metrics = (replaced or {}).get(tuple(cell.overrides), None if row is None else row.get("metrics"))
+            records.append(None if metrics is None else ManifestRecord("eval", dict(metrics)))
+        tidy[sweep], _, _ = sweep_tidy(spec, sweep, list(cells[sweep]), records)  # type: ignore[arg-type]
+    return {f"{claim_id}: {r.effect.name}": r.verdict
+            for claim_id, results in measure_claims(spec, tidy).items() for r in results}
 
 
 def write_findings(spec: FindingsSpec, out_dir: Path, command: str,
@@ -387,10 +479,10 @@ def write_findings(spec: FindingsSpec, out_dir: Path, command: str,
         read[sweep] = [cell_record(cell) for cell in cells[sweep]] if given is None else given
         tidy[sweep], _, lacking = sweep_tidy(spec, sweep, cells[sweep], read[sweep])
         missing += len(lacking)
-    results = {claim.id: [measure(e, tidy[e.sweep], spec.seeds) for e in claim.effects] for claim in spec.claims}
+    results = measure_claims(spec, tidy)
     total = sum(len(c) for c in cells.values())
     content = manifest(spec, cells, command, read)
-    md = findings_markdown(spec, results, command, content["record_commits"], missing, total)
+    md = findings_markdown(spec, results, command, content["record_commits"], missing, total, content["cells"])
     paths = {"md": write_bytes_atomic(out_dir / "FINDINGS.md", md.encode()),
              "manifest": write_bytes_atomic(out_dir / "manifest.json",
                                             (json.dumps(content, indent=1) + "\n").encode())}

@@ -16,9 +16,9 @@ the harness would have written it to:
   says so (delete its folder to train it again).
 
 Every restored record says so in ``extra["restored"]`` (the manifest's path and SHA-256, the commits the original
-records were made at, the training minutes) and has no ``git`` commit of its own: no code ran to make it. Records
-already on disk are never replaced; one whose metrics differ from the manifest's is reported, since a rerun of the
-same command should reproduce them exactly (the determinism rule).
+records were made at, the training minutes, the CPU kind they were made on) and has no ``git`` commit of its own: no
+code ran to make it. Records already on disk are never replaced; one whose metrics differ from the manifest's is
+reported, since a rerun of the same command should reproduce them exactly (the determinism rule).
 """
 
 from __future__ import annotations
@@ -146,7 +146,8 @@ def restore_records(manifest_path: Path, cells: Mapping[str, Sequence[Cell]], sc
             result.without_metrics += 1
             continue
         restored = {**source, "made_at": list(row.get("record_commits") or data["record_commits"]),
-                    "train_minutes": {key: row.get(key) for key in TRAIN_MINUTES_KEYS}}
+                    "train_minutes": {key: row.get(key) for key in TRAIN_MINUTES_KEYS},
+                    "cpu_kind": row.get("cpu_kind")}
         if cell.cfg.task == "prepare":
             job, key = prepare_dir(cell.cfg), None
         else:
