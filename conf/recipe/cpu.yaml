@@ -5,7 +5,7 @@
 #   bev=tiny   (ResNet-18 + FPN-64 at the synthetic 128 x 96 images, 100 x 52 x 5 grid)
 #   sensor=camera_lidar (the LiDAR sees the paint at 2.2x the road intensity; cameras at 1/16 AV2
 #              resolution show it only within ~12 m)
-#   trainer=cpu_recipe (bf16-mixed autocast: AMX convolutions; the step count of the main job's budget)
+#   trainer=cpu_recipe (fp32 on every machine, bf16 on request; the step count of the main job's budget)
 # Any single group can still be overridden (`sensor=camera`); `recipe=tiny` is the earlier tiny preset and
 # `recipe=paper` the paper's configuration on one GPU.
 defaults:

@@ -47,7 +47,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     overrides = list(hydra_cfg.overrides.task)
     multirun = hydra_cfg.mode == RunMode.MULTIRUN
     validate(cfg, choices)
-    from topomask.harness.summary import left_out_baselines, results_table  # after validation: no torch import
+    from topomask.harness.spread import MAIN_JOB_TABLE, is_main_job, spread_lines  # after validation: no torch
+    from topomask.harness.summary import left_out_baselines, results_table
     from topomask.harness.tasks import TASKS, global_rank
 
     _apply_extras(cfg)
@@ -67,6 +68,9 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         write_json_atomic(Path(hydra_cfg.runtime.output_dir) / "job.json", summary)
     if cfg.task != "prepare" and result.record is not None:
         print(results_table(result.record.metrics, left_out_baselines(result.record.extra)))
+        if cfg.task == "train" and not multirun and is_main_job(overrides):
+            table = Path(cfg.paths.reports_dir) / f"{MAIN_JOB_TABLE}.csv"
+            print("\n".join(spread_lines(result.record.metrics, table)))
     what = "submissions in" if cfg.task == "predict" else "record"
     print(f"[topomask] {result.action}: {what} {result.record_path}")
     return summary
