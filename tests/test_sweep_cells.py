@@ -102,6 +102,7 @@ SETTERS: dict[str, Any] = {
     "decode.use_offset": lambda v: {"use_offset": _flag(v)},
     "decode.use_height": lambda v: {"use_height": _flag(v)},
     "te": lambda v: {"te": {"off": False, "on": True}[v]},
+    "seed": lambda v: {},  # main_job's axis: the same module, data and decoding, another initialisation
 }
 
 

@@ -20,19 +20,22 @@ PAPER_TABLES = {
     "postprocess": 6, "threshold": 11, "centerline_vs_lane_divider": 10, "enhancements_across_heads": 3,
     "lidar_gains": 8, "metric_modes": 1, "dataset_splits": 5, "original_sota": 1,
 }
+OWN_TABLES = {"main_job": 3}
+"""Tables of this project, not of the paper (no paper label): the main job over seeds 0-2."""
+TABLES = PAPER_TABLES | OWN_TABLES
 
 
 def test_one_sweep_file_per_paper_table() -> None:
-    assert sorted(SWEEPS) == sorted(PAPER_TABLES)
+    assert sorted(SWEEPS) == sorted(TABLES)
 
 
 @pytest.mark.parametrize("name", SWEEPS)
 def test_sweep_resolves_and_every_cell_validates(name: str) -> None:
     sweep = sweep_file(name)
     spec = TableSpec.from_config(sweep.report, source=name)
-    assert spec.name == name and spec.paper_label
+    assert spec.name == name and bool(spec.paper_label) == (name not in OWN_TABLES)
     cells = sweep_cells(name)
-    assert len(cells) == PAPER_TABLES[name]
+    assert len(cells) == TABLES[name]
     for cell in cells:
         assert cell.cfg.sweep_name == name
         validate(cell.cfg, cell.choices)
