@@ -20,13 +20,13 @@ from tests.devkit import devkit_check, devkit_python, devkit_score
 from tests.olv2_release import build_release, collect_pickles, write_split_file
 
 from topomask.gt import read_collection
-from topomask.harness import stack
+from topomask.harness import stack, tasks
 from topomask.harness.records import read_record
 from topomask.harness.summary import left_out_baselines, results_table
 from topomask.harness.sweeps import compose_cell, composer
 from topomask.harness.tasks import TASKS
 from topomask.metrics import evaluate
-from topomask.metrics.submission_check import load_submission, write_submission
+from topomask.metrics.submission_check import SubmissionFormatError, load_submission, write_submission
 
 REPO = Path(__file__).resolve().parents[2]
 TINY = ("data=openlane_v2", "data.image_preprocess=av2_tiny", "data.num_workers=0", "data.global_batch_size=2",
@@ -173,10 +173,12 @@ def test_the_devkit_scores_our_submissions_as_we_do(releases: dict, trained: dic
     assert theirs["DET_l"] > 0.3  # the noisy GT is scored, not a trivial zero
 
 
-def test_one_segment_per_part_trains_evaluates_and_predicts_leaving_out_what_it_cannot_give(tmp_path: Path) -> None:
+def test_one_segment_per_part_trains_evaluates_and_predicts_leaving_out_what_it_cannot_give(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """The smallest release (one train, one val, one test segment) runs the whole train -> eval -> predict path
     with the recipe's baselines: the constant one needs 2 training segments, so it is left out of the record with
-    its reason, which the printed table shows; the empty and retrieval ones are scored as usual."""
+    its reason, which the printed table shows; the empty and retrieval ones are scored as usual. A submission that
+    fails the devkit's check does not cost the other output types theirs."""
     release = build_release(tmp_path / "release", segments={"train": ["00492"], "val": ["10000"], "test": ["20000"]},
                             seed=2)
     common = [*(o for o in TINY if not o.startswith("baselines.")), f"data.root={release.root}",
@@ -194,6 +196,14 @@ def test_one_segment_per_part_trains_evaluates_and_predicts_leaving_out_what_it_
     printed = results_table(record.metrics, left_out)
     assert "constant (baseline): left out, the constant baseline needs training frames of at least 2" in printed
     TASKS["predict"](predict_cfg, [])
-    for output in ("bezier", "mask", "fusion"):
-        submission = load_submission(run.trained_dir / "submissions" / f"test-{output}.pkl")
+    files = {output: run.trained_dir / "submissions" / f"test-{output}.pkl" for output in ("bezier", "mask", "fusion")}
+    for path in files.values():
+        submission = load_submission(path)
         assert {key[:2] for key in submission["results"]} == {("test", "20000")} and len(submission["results"]) == 2
+        path.unlink()
+    meta = tasks.submission_meta_from
+    monkeypatch.setattr(tasks, "submission_meta_from", lambda cfg, output: meta(cfg, output) | (
+        {"country / region": "Atlantis"} if output == "bezier" else {}))
+    with pytest.raises(SubmissionFormatError, match=r"1 of 3 submissions failed .*bezier: .*Atlantis"):
+        TASKS["predict"](predict_cfg, [])
+    assert not files["bezier"].exists() and files["mask"].is_file() and files["fusion"].is_file()

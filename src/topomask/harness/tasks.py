@@ -476,7 +476,7 @@ def predict(cfg: DictConfig, overrides: list[str] | None = None) -> TaskResult:
     outputs are cached in the run (``raw_outputs/predict-<split>-<data key>.pkl``), so another decode setting or
     meta field costs no network pass. Writes no record."""
     from topomask.harness.hashing import digest
-    from topomask.metrics.submission_check import write_submission
+    from topomask.metrics.submission_check import SubmissionFormatError, write_submission
 
     trained_dir = Path(cfg.eval_run) if cfg.get("eval_run") else train_dir(cfg)
     trained = read_record(trained_dir)
@@ -495,12 +495,20 @@ def predict(cfg: DictConfig, overrides: list[str] | None = None) -> TaskResult:
     decode = builder(cfg, "decoder")
     decode_cfg = OmegaConf.to_container(cfg.decode, resolve=True)
     out = trained_dir / SUBMISSIONS_DIR
+    refused: list[str] = []
     for output_type in tqdm(list(cfg.output.types), desc="submissions", unit="file", leave=False):
         path = out / f"{part}-{output_type}.pkl"
         submission = {**decode(raw, output_type=output_type, decode=decode_cfg, cfg=cfg)}
         submission.update(submission_meta_from(cfg, output_type))
-        write_submission(path, submission, gt_keys=keys)
+        try:
+            write_submission(path, submission, gt_keys=keys)
+        except SubmissionFormatError as err:  # the other output types' files are still written
+            refused.append(f"{output_type}: {err}")
+            continue
         print(f"[topomask] submission {output_type} ({len(submission['results'])} frames of {part}): {path}")
+    if refused:
+        raise SubmissionFormatError(f"{len(refused)} of {len(cfg.output.types)} submissions failed the devkit's "
+                                    f"check and were not written (the others are in {out}): " + "; ".join(refused))
     return TaskResult("predicted", out, None, trained_dir)
 
 
