@@ -1,6 +1,7 @@
 """The README's "What the CPU scale already shows" section says what the committed ``reports/cpu/`` says: the same
 verdict per claim, in the same order, and the same count of measured cells (the tables are generated, never
-typed; this catches a README left behind by a regenerated report)."""
+typed; this catches a README left behind by a regenerated report); and its main-job table is the committed
+``reports/main_job.md``'s."""
 
 from __future__ import annotations
 
@@ -47,3 +48,17 @@ def test_readme_counts_the_measured_cells_as_the_manifest_does() -> None:
     assert found, f"{README}: the findings section states no '**Status: N of M cells measured'"
     assert (int(found.group(1)), int(found.group(2))) == (measured, len(cells)), \
         f"{README} says {found.group(1)} of {found.group(2)} cells; {MANIFEST} has {measured} of {len(cells)}"
+
+
+MAIN_JOB = REPO / "reports" / "main_job.md"
+
+
+def test_readme_main_job_table_is_the_committed_report() -> None:
+    """The README's main-job table is ``reports/main_job.md``'s (``python -m topomask.report sweeps=main_job
+    --baselines``), row for row."""
+    table = [line for line in MAIN_JOB.read_text().splitlines() if line.startswith("|")]
+    assert len(table) == 8, f"{MAIN_JOB}: expected a header, a rule and six rows, found {len(table)} table lines"
+    readme = README.read_text().splitlines()
+    start = readme.index(table[0]) if table[0] in readme else None
+    assert start is not None, f"{README}: no main-job table; copy {MAIN_JOB}'s table over"
+    assert readme[start:start + len(table)] == table, f"{README}'s main-job table differs from {MAIN_JOB}'s"
