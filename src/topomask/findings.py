@@ -176,6 +176,11 @@ def verify(spec: FindingsSpec, manifest: Path, selectors: Sequence[str]) -> int:
     kind = cpu_kind()
     failed = 0
     effect_sweeps = {e.sweep for claim in spec.claims for e in claim.effects}
+    cells: dict = {}
+    before: dict[str, str] = {}
+    if any(row["table"] in effect_sweeps for row in chosen):  # composing is the slow part: once, and only if read
+        cells = {sweep: sweep_cells(sweep, spec.overrides(sweep)) for sweep in effect_sweeps}
+        before = manifest_verdicts(spec, cells, rows)
     for row in chosen:
         with tempfile.TemporaryDirectory(prefix="topomask-verify-") as tmp:
             rerun = rerun_metrics(row, Path(tmp))
@@ -183,8 +188,6 @@ def verify(spec: FindingsSpec, manifest: Path, selectors: Sequence[str]) -> int:
         failed += not check.passed
         print("\n".join(check_lines(check)), flush=True)
         if row["table"] in effect_sweeps:
-            cells = {sweep: sweep_cells(sweep, spec.overrides(sweep)) for sweep in effect_sweeps}
-            before = manifest_verdicts(spec, cells, rows)
             after = manifest_verdicts(spec, cells, rows, {tuple(row["overrides"]): rerun})
             flips = [f"{name}: {before[name]} -> {after[name]}" for name in before if before[name] != after[name]]
             print("\n".join(f"  verdict flipped by the rerun: {f}" for f in flips) if flips
