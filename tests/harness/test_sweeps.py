@@ -63,17 +63,14 @@ def test_smoke_every_sweep_produces_its_table(toy_runs: Path, tmp_path: Path) ->
         assert "\\toprule" in paths["tex"].read_text()
 
 
-def test_a_table_is_one_run_command_and_one_report_command(tmp_path: Path) -> None:
-    import subprocess
-    import sys
+def test_a_table_is_one_run_command_and_one_report_command(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """``python -m topomask.run sweeps=<table>`` then ``python -m topomask.report sweeps=<table>``, each by its entry
+    point in this process (``run_in_process``: the same arguments without two interpreters' start-up)."""
+    from toy_cli import run_in_process
 
-    from toy_cli import run_cli, toy_env
-
-    proc = run_cli(["sweeps=near_split_comparison", *TOY], tmp_path)  # no -m: the sweep file sets MULTIRUN
+    proc = run_in_process(["sweeps=near_split_comparison", *TOY], tmp_path, monkeypatch)  # the sweep sets MULTIRUN
     assert "sweep summary: 1 done" in proc.stdout
-    report_cmd = [sys.executable, "-m", "topomask.report", "sweeps=near_split_comparison", *TOY, "--figures", "0"]
-    done = subprocess.run(report_cmd, cwd=tmp_path, env=toy_env(tmp_path), capture_output=True, text=True, timeout=300)
-    assert done.returncode == 0, done.stderr
+    assert report.main(["sweeps=near_split_comparison", *TOY, "--figures", "0"]) == 0
     md = (tmp_path / "reports" / "near_split_comparison.md").read_text()
     assert "TopoMaskV3 (M) (ours)" in md and "TopoNet †" in md
 

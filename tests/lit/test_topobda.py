@@ -10,12 +10,11 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
+from tests.harness.toy_cli import run_in_process
 from topomask.harness import stack
 from topomask.harness.hashing import train_hash
 from topomask.harness.sweeps import compose_cell, composer, sweep_cells
@@ -89,14 +88,12 @@ def test_an_overridden_topobda_fails_before_training(overrides: tuple[str, ...],
 
 
 @pytest.mark.slow
-def test_topobda_trains_one_step_on_the_tiny_world(tmp_path: Path) -> None:
-    env = dict(os.environ, TOPOMASK_RUNS=str(tmp_path / "runs"), TOPOMASK_CACHE=str(tmp_path / "cache"),
-               OMP_NUM_THREADS="2")
+def test_topobda_trains_one_step_on_the_tiny_world(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """``python -m topomask.run arch=topobda ...`` end to end, by its entry point in this process."""
+    env = dict(os.environ, TOPOMASK_RUNS=str(tmp_path / "runs"), TOPOMASK_CACHE=str(tmp_path / "cache"))
     args = ["data=synthetic_tiny", "arch=topobda", "sensor=camera", "trainer.max_steps=1",
             "trainer.enable_progress_bar=false"]
-    proc = subprocess.run([sys.executable, "-m", "topomask.run", *args], cwd=tmp_path, env=env, capture_output=True,
-                          text=True, timeout=600)
-    assert proc.returncode == 0, f"stdout:\n{proc.stdout[-4000:]}\nstderr:\n{proc.stderr[-4000:]}"
+    run_in_process(args, tmp_path, monkeypatch, env=env)
     (record_path,) = (tmp_path / "runs").glob("train/*/final_metrics.json")
     record = json.loads(record_path.read_text())
     assert record["steps"] == 1
