@@ -67,9 +67,13 @@ hashing:
   # data keys that locate or cache the data without changing it
   data_exclude: [root, cache_dir, num_workers, pin_memory]
 
-# Checkpoint every n optimisation steps into <job>/checkpoints/last.ckpt (pinned dirpath), so a
-# killed job resumes from its last step.
+# Periodic checkpoints into <job>/checkpoints/last.ckpt (pinned dirpath), so a killed job resumes from its last
+# save: every n optimisation steps (the CPU default), or, with checkpoint_every_n_steps: null, every
+# checkpoint_every_minutes of training (recipe=paper: 30 min plus each epoch's end, since its checkpoint is ~1.2 GB;
+# docs/cluster.md). Only one of the two may be set. SIGTERM, Ctrl-C and exceptions still save on the spot
+# (callbacks.on_exception). Neither is a training key: the cadence changes no result.
 checkpoint_every_n_steps: 50
+checkpoint_every_minutes: null
 
 # Builders the tasks call, each a `_target_` taking the resolved cfg (interface in
 # topomask.harness.pipeline). Defaults: topomask's own stack; tests point them at small real models.

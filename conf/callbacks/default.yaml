@@ -15,6 +15,7 @@ model_checkpoint:
   enable_version_counter: false
   save_top_k: 0
   every_n_train_steps: ${checkpoint_every_n_steps}
+  train_time_interval: ${checkpoint_every_minutes}   # minutes (a timedelta once built; build_callbacks)
   auto_insert_metric_name: false
 # On SIGTERM (preemption, `kill`), Ctrl-C or an exception inside fit, save last.ckpt before exiting,
 # so the rerun resumes from the step reached rather than from the last periodic checkpoint.

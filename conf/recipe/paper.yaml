@@ -14,3 +14,18 @@ defaults:
 te:
   size: paper
   sizes: {paper: {backbone: {weights: '${bev.weights}'}}}
+# checkpoints by time and at each epoch's end, not every 50 steps: one holds the weights and both AdamW moments of
+# 96.7 M parameters (1.16 GB with TE on), and 24 epochs of Subset A are ~67k steps at batch 8 (docs/cluster.md,
+# "Checkpoints")
+checkpoint_every_n_steps: null
+checkpoint_every_minutes: 30
+callbacks:
+  epoch_checkpoint:          # at each epoch's end: epoch_<n>.ckpt (the latest epoch's only) and last.ckpt
+    _target_: lightning.pytorch.callbacks.ModelCheckpoint
+    dirpath: null            # pinned by the task: the same folder and last.ckpt as model_checkpoint's
+    filename: "epoch_{epoch:02d}"
+    save_last: true          # Lightning writes last.ckpt at an epoch's end only beside a kept checkpoint
+    enable_version_counter: false
+    save_top_k: 1            # no monitor: the latest epoch's file, the one before it removed
+    every_n_epochs: 1
+    auto_insert_metric_name: false

@@ -8,6 +8,7 @@ the logger's auto-incremented version and ``last.ckpt`` is never found again, se
 
 from __future__ import annotations
 
+from datetime import timedelta
 from pathlib import Path
 from typing import Any
 
@@ -24,13 +25,16 @@ from topomask.harness.jobs import CHECKPOINT_DIR
 def build_callbacks(cfg: DictConfig, job_dir: Path) -> list[pl.Callback]:
     """Instantiate every non-null ``cfg.callbacks`` entry; entries with a ``dirpath`` key get the pinned folder.
 
-    Progress-bar callbacks are dropped when ``trainer.enable_progress_bar`` is false.
+    A number under ``train_time_interval`` (ModelCheckpoint's, a ``timedelta``) is read as minutes
+    (``checkpoint_every_minutes``). Progress-bar callbacks are dropped when ``trainer.enable_progress_bar`` is false.
     """
     callbacks: list[pl.Callback] = []
     for name, node in (cfg.get("callbacks") or {}).items():
         if node is None or "_target_" not in node:
             continue
-        pinned = {"dirpath": str(job_dir / CHECKPOINT_DIR)} if "dirpath" in node else {}
+        pinned: dict[str, Any] = {"dirpath": str(job_dir / CHECKPOINT_DIR)} if "dirpath" in node else {}
+        if node.get("train_time_interval") is not None:
+            pinned["train_time_interval"] = timedelta(minutes=float(node.train_time_interval))
         callback = instantiate(node, **pinned)
         if isinstance(callback, ProgressBar) and not cfg.trainer.get("enable_progress_bar", True):
             continue

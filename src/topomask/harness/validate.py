@@ -120,6 +120,20 @@ def validate(cfg: DictConfig, choices: Mapping[str, str | None]) -> None:
         raise ConfigError(f"decode.tau={cfg.decode.tau!r} must lie in (0, 1)")
     if task == "train":
         _check_bezier_dependencies(cfg, choices)
+        _check_checkpoint_cadence(cfg)
+
+
+def _check_checkpoint_cadence(cfg: DictConfig) -> None:
+    """At most one periodic cadence, each a positive step count or a non-negative number of minutes (Lightning's
+    ModelCheckpoint refuses two; caught here, before any data is built)."""
+    steps, minutes = cfg.get("checkpoint_every_n_steps"), cfg.get("checkpoint_every_minutes")
+    if steps is not None and minutes is not None:
+        raise ConfigError(f"checkpoint_every_n_steps={steps} and checkpoint_every_minutes={minutes}: set one, the "
+                          "other null (recipe=paper checkpoints every 30 minutes and at each epoch's end)")
+    if steps is not None and (not isinstance(steps, int) or steps < 1):
+        raise ConfigError(f"checkpoint_every_n_steps={steps!r}: expected a positive number of steps or null")
+    if minutes is not None and (isinstance(minutes, bool) or not isinstance(minutes, (int, float)) or minutes < 0):
+        raise ConfigError(f"checkpoint_every_minutes={minutes!r}: expected a number of minutes >= 0 or null")
 
 
 def _check_openlane_v2_release(cfg: DictConfig) -> None:
