@@ -2,6 +2,13 @@
 
 Small images (7 x 64 x 96) keep the ResNet-50 cheap; the BEV grid, decoder and loss are the paper's
 (200 x 104 x 20 grid, 200 queries, hidden 256, 6 + 10 layers, 12544 sampled points).
+
+The step also holds the host-sync budget (:class:`topomask.lit.host_syncs.HostSyncCounter`: the calls and operators
+that would make a GPU step wait for the device). Counted on 2026-12-24 at 1edf959: 46 calls (11 ``.cpu()`` and 13
+``.numpy()``, the Hungarian matcher's per matching; 17 ``torch.tensor(..., device=)``, the deformable attention's
+level shapes per call; 3 ``bool()``, 2 ``.to("cpu")``) and 5 operators (4 ``_local_scalar_dense``, 1 ``nonzero``).
+:data:`MAX_SYNC_CALLS` and :data:`MAX_SYNC_OPS` are those counts: a change that adds a sync fails here, and one
+that removes syncs lowers them.
 """
 
 from __future__ import annotations
@@ -13,8 +20,12 @@ from omegaconf import OmegaConf
 from tests.lit.builders import camera_rig
 from topomask.harness.resolvers import CONF_DIR
 from topomask.lit.factory import module_from_config
+from topomask.lit.host_syncs import HostSyncCounter
 from topomask.model.targets import LaneTargets
 from topomask.raster import BevGrid, build_targets
+
+MAX_SYNC_CALLS = 46
+MAX_SYNC_OPS = 5
 
 
 def load(group: str, name: str) -> dict:
@@ -46,12 +57,14 @@ def test_paper_preset_hyper_parameters_and_one_step() -> None:
     intrinsics, cam_to_ego = camera_rig(1, 7, (64, 96))
     batch = {"images": torch.rand(1, 7, 3, 64, 96), "intrinsics": intrinsics, "cam_to_ego": cam_to_ego,
              "lidar": None, "targets": [targets]}
-    outputs, losses = module.compute_losses(batch)
+    with HostSyncCounter() as syncs:
+        outputs, losses = module.compute_losses(batch)
+        losses["loss"].backward()
+    assert syncs.total_calls <= MAX_SYNC_CALLS and syncs.total_ops <= MAX_SYNC_OPS, syncs.summary()
     assert outputs["pred_masks"].shape == (1, 200, 200, 104)
     assert outputs["pred_offsets"].shape == (1, 200, 2, 200, 104)
     assert outputs["pred_beziers"].shape == (1, 200, 4, 3) and outputs["pred_topology"].shape == (1, 200, 200)
     assert len(outputs["aux_outputs"]) == 10
     assert torch.isfinite(losses["loss"])
-    losses["loss"].backward()
     assert all(p.grad is not None for p in module.decoder.parameters())
     assert module.bev_encoder.backbone.parameters().__next__().grad is not None
