@@ -5,10 +5,10 @@ Small images (7 x 64 x 96) keep the ResNet-50 cheap; the BEV grid, decoder and l
 
 The step also holds the host-sync budget (:class:`topomask.lit.host_syncs.HostSyncCounter`: the calls and operators
 that would make a GPU step wait for the device). Counted on 2026-12-24 at 1edf959: 46 calls (11 ``.cpu()`` and 13
-``.numpy()``, the Hungarian matcher's per matching; 17 ``torch.tensor(..., device=)``, the deformable attention's
-level shapes per call; 3 ``bool()``, 2 ``.to("cpu")``) and 5 operators (4 ``_local_scalar_dense``, 1 ``nonzero``).
-:data:`MAX_SYNC_CALLS` and :data:`MAX_SYNC_OPS` are those counts: a change that adds a sync fails here, and one
-that removes syncs lowers them.
+``.numpy()``, the Hungarian matcher's per matching; 17 ``torch.tensor(..., device=)``, 16 of them the deformable
+attention's level sizes, one per call; 3 ``bool()``, 2 ``.to("cpu")``) and 5 operators (4 ``_local_scalar_dense``,
+1 ``nonzero``). The level sizes are now made once for every layer: 34 calls. :data:`MAX_SYNC_CALLS` and
+:data:`MAX_SYNC_OPS` are the counts: a change that adds a sync fails here, and one that removes syncs lowers them.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from topomask.lit.host_syncs import HostSyncCounter
 from topomask.model.targets import LaneTargets
 from topomask.raster import BevGrid, build_targets
 
-MAX_SYNC_CALLS = 46
+MAX_SYNC_CALLS = 34
 MAX_SYNC_OPS = 5
 
 

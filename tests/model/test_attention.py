@@ -84,3 +84,19 @@ def test_masked_attention_ignores_blocked_keys() -> None:
     out = attn(query, key2, value2, blocked)
     torch.testing.assert_close(out[:, 0], base[:, 0])
     assert not torch.allclose(out[:, 1], base[:, 1])
+
+
+def test_level_normalisers_are_made_once_and_survive_inference_mode() -> None:
+    """The ``(W_l, H_l)`` normaliser is made once per shapes / dtype / device for every layer (no host-to-device
+    copy per call), and one made under inference mode (a validation first) never reaches a backward."""
+    first, second = MultiScaleDeformableAttention(32, 2, 4, 2), MultiScaleDeformableAttention(32, 2, 4, 2)
+    values = [torch.randn(1, 32, 9, 7), torch.randn(1, 32, 5, 4)]
+    query, reference = torch.randn(1, 5, 32), torch.rand(1, 5, 2, 2)
+    with torch.inference_mode():
+        first(query, reference, values)
+    query.requires_grad_(True)
+    second(query, reference, values).sum().backward()
+    assert query.grad is not None and torch.isfinite(query.grad).all()
+    made = first._normaliser(values, torch.float32, query.device)
+    assert made is second._normaliser(values, torch.float32, query.device)
+    assert made.tolist() == [[7.0, 9.0], [4.0, 5.0]]

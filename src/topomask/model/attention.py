@@ -59,6 +59,11 @@ def deformable_sample(
     return out.reshape(batch, heads * out.shape[1], num_queries).transpose(1, 2)
 
 
+_NORMALISERS: dict[tuple, Tensor] = {}
+"""The level-size normalisers of :meth:`MultiScaleDeformableAttention._normaliser` (a few floats each), shared by
+every layer and instance of this process."""
+
+
 class MultiScaleDeformableAttention(nn.Module):
     """Deformable-DETR multi-scale deformable attention (grid_sample implementation).
 
@@ -128,12 +133,25 @@ class MultiScaleDeformableAttention(nn.Module):
         offsets = self.sampling_offsets(query).view(batch, num_queries, heads, levels, points, 2)
         weights = self.attention_weights(query).view(batch, num_queries, heads, levels * points)
         weights = weights.softmax(-1).view(batch, num_queries, heads, levels, points)
-        normaliser = torch.tensor([[v.shape[-1], v.shape[-2]] for v in values], dtype=query.dtype, device=query.device)
+        normaliser = self._normaliser(values, query.dtype, query.device)
         if reference_points.dim() == 4:
             reference_points = reference_points[:, :, None]
         locations = reference_points[:, :, :, :, None, :] + offsets / normaliser[None, None, None, :, None, :]
         out = deformable_sample(projected, locations, weights)
         return self.output_proj(out)
+
+
+    @staticmethod
+    def _normaliser(values: list[Tensor], dtype: torch.dtype, device: torch.device) -> Tensor:
+        """``(L, 2)`` ``(W_l, H_l)`` of ``values``, made once per level shapes, dtype, device and inference mode
+        for every layer (:data:`_NORMALISERS`): built from host ints on each call, it was a blocking host-to-device
+        copy per attention call on a GPU (17 in a paper-preset step)."""
+        shapes = tuple((v.shape[-1], v.shape[-2]) for v in values)
+        # one made under inference mode (Lightning's validation) cannot be saved for a later backward
+        key = (shapes, dtype, device, torch.is_inference_mode_enabled())
+        if key not in _NORMALISERS:
+            _NORMALISERS[key] = torch.tensor(shapes, dtype=dtype, device=device)
+        return _NORMALISERS[key]
 
 
 def bezier_to_sampling_points(control_points: Tensor) -> Tensor:
