@@ -43,6 +43,11 @@ def _to_cpu(args: tuple, kwargs: dict) -> bool:
     return any(isinstance(c, str) and torch.device(c).type == "cpu" for c in candidates)
 
 
+def _given_device(args: tuple, kwargs: dict) -> bool:
+    """Whether a ``torch.tensor`` / ``torch.as_tensor`` call names a device (a copy from host data to it)."""
+    return kwargs.get("device") is not None
+
+
 class _SyncOps(TorchDispatchMode):
     def __init__(self, counts: Counter) -> None:
         super().__init__()
@@ -86,35 +91,26 @@ class HostSyncCounter:
     def total_ops(self) -> int:
         return sum(self.ops.values())
 
-    def _wrap_method(self, name: str) -> Callable:
-        original = getattr(torch.Tensor, name)
-        counts = self.calls
-
-        def counted(tensor: torch.Tensor, *args: Any, **kwargs: Any) -> Any:
-            if name != "to" or _to_cpu(args, kwargs):
-                counts[f"Tensor.{name}"] += 1
-            return original(tensor, *args, **kwargs)
-
-        return counted
-
-    def _wrap_factory(self, name: str) -> Callable:
-        original = getattr(torch, name)
+    def _patch(self, owner: Any, name: str, label: str, counts_call: Callable[[tuple, dict], bool]) -> None:
+        """Replace ``owner.name`` by a wrapper that counts ``label`` under ``calls`` where ``counts_call(args,
+        kwargs)`` holds; the original is put back on exit."""
+        original = getattr(owner, name)
         counts = self.calls
 
         def counted(*args: Any, **kwargs: Any) -> Any:
-            if kwargs.get("device") is not None:
-                counts[f"torch.{name}(..., device=)"] += 1
+            if counts_call(args, kwargs):
+                counts[label] += 1
             return original(*args, **kwargs)
 
-        return counted
+        self._saved[(owner, name)] = original
+        setattr(owner, name, counted)
 
     def __enter__(self) -> HostSyncCounter:
-        for name in WRAPPED_METHODS:
-            self._saved[(torch.Tensor, name)] = getattr(torch.Tensor, name)
-            setattr(torch.Tensor, name, self._wrap_method(name))
+        for name in WRAPPED_METHODS:  # args[0] is the tensor itself
+            when = (lambda args, kwargs: _to_cpu(args[1:], kwargs)) if name == "to" else (lambda args, kwargs: True)
+            self._patch(torch.Tensor, name, f"Tensor.{name}", when)
         for name in WRAPPED_FACTORIES:
-            self._saved[(torch, name)] = getattr(torch, name)
-            setattr(torch, name, self._wrap_factory(name))
+            self._patch(torch, name, f"torch.{name}(..., device=)", _given_device)
         self._mode = _SyncOps(self.ops)
         self._mode.__enter__()
         return self

@@ -140,12 +140,11 @@ class MultiScaleDeformableAttention(nn.Module):
         out = deformable_sample(projected, locations, weights)
         return self.output_proj(out)
 
-
     @staticmethod
     def _normaliser(values: list[Tensor], dtype: torch.dtype, device: torch.device) -> Tensor:
         """``(L, 2)`` ``(W_l, H_l)`` of ``values``, made once per level shapes, dtype, device and inference mode
         for every layer (:data:`_NORMALISERS`): built from host ints on each call, it was a blocking host-to-device
-        copy per attention call on a GPU (17 in a paper-preset step)."""
+        copy per attention call on a GPU (16 in a paper-preset step)."""
         shapes = tuple((v.shape[-1], v.shape[-2]) for v in values)
         # one made under inference mode (Lightning's validation) cannot be saved for a later backward
         key = (shapes, dtype, device, torch.is_inference_mode_enabled())
