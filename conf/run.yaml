@@ -126,6 +126,11 @@ submission:
 # hash to (so `task=eval decode.tau=0.5` re-scores the default training); or a run directory.
 eval_run: null
 
+# the raw-output cache (topomask.harness.raw_cache) keeps each query's mask, offset and height only at the pixels
+# whose mask probability is at least min_prob: an eval at a lower decode.tau computes the cache again
+raw_cache:
+  min_prob: 0.01      # the supplementary's threshold table starts at tau = 0.01
+
 hydra:
   # The top-level `sweeps/` folder becomes the `sweeps` config group (one file per paper table).
   # hydra.searchpath is honoured only in the primary config (Hydra docs, advanced/search_path).

@@ -13,7 +13,6 @@
 
 from __future__ import annotations
 
-import pickle
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -78,8 +77,8 @@ def trained_run(root: Path) -> TrainedRun:
         cell = compose(root, *JOB)
         result = TASKS["train"](cell.cfg, list(cell.overrides))
         assert result.trained_dir is not None and result.action == "trained"
-        with raw_cache.cache_path(result.trained_dir, data_key(cell.cfg)).open("rb") as fh:
-            network_raw = pickle.load(fh)
+        # in memory: the oracle tests replace the file
+        network_raw = dict(raw_cache.RawCache(raw_cache.cache_path(result.trained_dir, data_key(cell.cfg))))
         _SESSION["trained"] = TrainedRun(cell, result.trained_dir, read_record(result.trained_dir), network_raw)
     return _SESSION["trained"]
 

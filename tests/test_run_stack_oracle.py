@@ -13,13 +13,17 @@ harness, not learning: detection and topology must be (near) perfect wherever th
 
 from __future__ import annotations
 
+from pathlib import Path
+
+import lightning.pytorch as pl
 import pytest
+from omegaconf import OmegaConf
 
 from tests.e2e_stack import TrainedRun, oracle_raw, recompose, session_root, trained_run
 from topomask.harness import raw_cache
 from topomask.harness.jobs import data_key
-from topomask.harness.tasks import TASKS
-from topomask.io import write_pickle_atomic
+from topomask.harness.pipeline import builder
+from topomask.harness.tasks import TASKS, _load_trained, score
 
 UNCERTAIN_PROB = 0.9
 """Mask probability of every odd-numbered oracle lane: kept at tau 0.5, dropped from the mask path at 0.99."""
@@ -33,7 +37,7 @@ def oracle_run(tmp_path_factory: pytest.TempPathFactory) -> TrainedRun:
     run = trained_run(session_root(tmp_path_factory))
     raw = oracle_raw(run.cell.cfg, UNCERTAIN_PROB)
     assert set(raw) == set(run.network_raw)
-    write_pickle_atomic(raw_cache.cache_path(run.job_dir, data_key(run.cell.cfg)), raw)
+    raw_cache.write_frames(raw_cache.cache_path(run.job_dir, data_key(run.cell.cfg)), raw)
     return run
 
 
@@ -59,3 +63,30 @@ def test_oracle_raw_outputs_score_perfectly_through_task_eval(oracle_run: Traine
     assert high["mask"]["v1.1"]["DET_l"] < 0.75, high["mask"]["v1.1"]
     assert high["bezier"] == low["bezier"]
     assert high["fusion"]["v1.1"]["DET_l"] >= 0.99, high["fusion"]["v1.1"]
+
+
+def _live_network_outputs(run: TrainedRun) -> dict:
+    """The trained network's raw outputs on the val frames as ``predict_step`` returns them (dense, in memory)."""
+    train_cfg = OmegaConf.create(run.record.config)
+    trainer = pl.Trainer(accelerator="cpu", logger=False, enable_progress_bar=False, enable_model_summary=False)
+    batches = trainer.predict(_load_trained(train_cfg, run.job_dir), datamodule=builder(run.cell.cfg, "datamodule")(
+        run.cell.cfg))
+    return {key: raw_cache.to_numpy(dict(frame)) for batch in batches for key, frame in batch.items()}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("tau", "proposals"), [(0.01, "multiple"), (0.5, "multiple"), (0.95, "multiple"),
+                                               (0.01, "single"), (0.5, "single")])
+def test_the_sparse_cache_scores_as_the_dense_outputs(oracle_run: TrainedRun, tmp_path: Path, tau: float,
+                                                      proposals: str) -> None:
+    """Every metric of every output type and topology mode, decoded from the cache file (sparse: only the pixels at
+    probability >= 0.01), equals the metric decoded from the outputs in memory: the oracle's and the trained
+    network's (one step: masks near 0.5 almost everywhere, the densest case). The single-proposal decoder reads
+    offsets and heights between mask pixels too (:func:`topomask.harness.raw_cache.single_proposal_cells`)."""
+    cfg = recompose(oracle_run.cell, "task=eval", f"decode.tau={tau}", f"decode.proposals={proposals}").cfg
+    oracle_cache = raw_cache.RawCache(raw_cache.cache_path(oracle_run.job_dir, data_key(cfg)))
+    assert score(cfg, oracle_cache) == score(cfg, oracle_raw(cfg, UNCERTAIN_PROB))
+    live = _live_network_outputs(oracle_run)
+    network_cache = raw_cache.write_frames(tmp_path / "network.frames", live)
+    assert network_cache.min_prob == 0.01 and set(network_cache) == set(live)
+    assert score(cfg, network_cache) == score(cfg, live)

@@ -12,7 +12,6 @@ settings (or ``decode.*`` overrides given as ``key=value``), never by re-running
 from __future__ import annotations
 
 import argparse
-import pickle
 import sys
 from pathlib import Path
 
@@ -21,7 +20,7 @@ from omegaconf import OmegaConf
 from topomask.harness.figures import draw_bev, draw_cameras
 from topomask.harness.jobs import data_key
 from topomask.harness.pipeline import builder
-from topomask.harness.raw_cache import cache_path
+from topomask.harness.raw_cache import RawCache, cache_path
 from topomask.harness.records import read_record
 from topomask.harness.resolvers import register_resolvers
 
@@ -36,8 +35,7 @@ def render_run(trained_dir: Path, frames: list[int], output_type: str, out: Path
     raw_file = cache_path(trained_dir, data_key(cfg))
     if not raw_file.is_file():
         raise FileNotFoundError(f"{raw_file}: no cached raw outputs; run `python -m topomask.run task=eval` first")
-    with raw_file.open("rb") as fh:
-        raw = pickle.load(fh)
+    raw = RawCache(raw_file)
     gt = builder(cfg, "ground_truth")(cfg)
     keys = sorted(raw)
     chosen = {keys[i]: raw[keys[i]] for i in frames if i < len(keys)}

@@ -41,7 +41,7 @@ def test_threshold_sweep_re_decodes_cached_raw_outputs(tmp_path: Path, monkeypat
     assert [TASKS["eval"](c.cfg).action for c in cells] == ["skipped"] * 5
 
     # ... and without the cache, eval restores the trained weights and runs the network exactly once more.
-    (cache,) = (tmp_path / "runs").glob("train/*/raw_outputs/*.pkl")
+    (cache,) = (tmp_path / "runs").glob("train/*/raw_outputs/*.frames")
     cache.unlink()
     (cell,) = sweep_cells(None, ["task=eval", "decode.tau=0.4", *TOY])
     TASKS["eval"](cell.cfg)

@@ -109,11 +109,9 @@ def test_corrupt_truncated_and_missing_checkpoints_are_clear_errors(fitted, tmp_
 
 
 def test_predict_returns_raw_outputs_per_frame(fitted) -> None:
-    from topomask.harness.raw_cache import merge_batches
-
     module, _, _, dm = fitted
     trainer = pl.Trainer(accelerator="cpu", logger=False, enable_progress_bar=False, enable_model_summary=False)
-    raw = merge_batches(trainer.predict(module, datamodule=dm))
+    raw = {key: frame for batch in trainer.predict(module, datamodule=dm) for key, frame in batch.items()}
     assert sorted(raw) == sorted(dm.datasets["val"].keys)
     frame = next(iter(raw.values()))
     q = module.decoder.decoder.query_feat.num_embeddings

@@ -6,7 +6,7 @@ folders:
     <runs>/train/<train hash>/                 a training run (shared by every table that needs it)
         final_metrics.json                     its record (written last: the done marker)
         checkpoints/last.ckpt                  pinned ModelCheckpoint folder (resume point)
-        raw_outputs/<data key>.pkl             cached raw per-query network outputs
+        raw_outputs/<data key>.frames          cached raw per-query network outputs (streamed, sparse)
         eval/<eval hash>/final_metrics.json    re-decoded / re-scored evaluations of this run
     <runs>/prepare/<data hash>/                a prepared dataset's record (split statistics)
     <runs>/hydra/<sweep name>/<overrides>/     Hydra's own per-job folder (.hydra/, logs, job.json)

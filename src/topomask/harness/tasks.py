@@ -231,7 +231,8 @@ def train(cfg: DictConfig, overrides: list[str] | None = None) -> TaskResult:
             return TaskResult("trained (rank > 0: no record)", job, None, job)
         raw_key = data_key(cfg)
         raw, batches = raw_cache.load_or_compute(
-            raw_cache.cache_path(job, raw_key), lambda: predict_raw(cfg, module, datamodule)
+            raw_cache.cache_path(job, raw_key), lambda writer: predict_raw(cfg, module, datamodule, writer),
+            cache_min_prob(cfg),
         )
         evaluation = _evaluate_raw(cfg, job, raw, batches, overrides, time.perf_counter() - start - facts["fit_s"])
         assert evaluation.record is not None
@@ -264,10 +265,19 @@ def train(cfg: DictConfig, overrides: list[str] | None = None) -> TaskResult:
 # ------------------------------------------------------------------ eval
 
 
+def cache_min_prob(cfg: DictConfig) -> float:
+    """The lowest mask probability the raw cache must keep for ``cfg``: ``raw_cache.min_prob`` (default 0.01, the
+    threshold table's lowest τ), or ``decode.tau`` where that is lower."""
+    node = cfg.get("raw_cache") or {}
+    lowest = float(node.get("min_prob", raw_cache.DEFAULT_MIN_PROB))
+    return min(lowest, float(cfg.decode.tau)) if "decode" in cfg and "tau" in cfg.decode else lowest
+
+
 def predict_raw(
-    cfg: DictConfig, module: pl.LightningModule, datamodule: pl.LightningDataModule
-) -> tuple[raw_cache.RawOutputs, int]:
-    """Push the evaluation split through the network once: (raw outputs, batches run)."""
+    cfg: DictConfig, module: pl.LightningModule, datamodule: pl.LightningDataModule, writer: raw_cache.FrameWriter
+) -> None:
+    """Push the evaluation split through the network once, each batch's raw outputs streamed into ``writer``
+    (nothing is kept in memory: ``return_predictions=False``)."""
     trainer = pl.Trainer(
         accelerator=cfg.trainer.accelerator,
         devices=1,
@@ -276,11 +286,9 @@ def predict_raw(
         enable_model_summary=False,
         enable_progress_bar=bool(cfg.trainer.enable_progress_bar),
         default_root_dir=None,
+        callbacks=[raw_cache.CacheWriterCallback(writer)],
     )
-    batches = trainer.predict(module, datamodule=datamodule)
-    if batches is None:
-        raise RuntimeError("trainer.predict returned no outputs: the datamodule has no predict_dataloader")
-    return raw_cache.merge_batches(batches), len(batches)
+    trainer.predict(module, datamodule=datamodule, return_predictions=False)
 
 
 def _load_trained(train_cfg: DictConfig, trained_dir: Path) -> pl.LightningModule:
@@ -354,11 +362,12 @@ def score(
     decode_cfg = OmegaConf.to_container(cfg.decode, resolve=True)
     metrics: dict[str, dict[str, dict[str, float]]] = {}
     jobs = [(o, m) for o in cfg.output.types for m in cfg.topology.modes]
-    predictions: dict[str, Any] = {}
+    decoded: tuple[str, Any] | None = None  # one output type's predictions at a time (10k frames: ~1 GB each)
     for output_type, mode in tqdm(jobs, desc="evaluate", unit="score", leave=False):
-        if output_type not in predictions:
-            predictions[output_type] = decode(raw, output_type=output_type, decode=decode_cfg, cfg=cfg)
-        result = evaluator(gt, predictions[output_type], topology=mode)
+        if decoded is None or decoded[0] != output_type:
+            decoded = None
+            decoded = (output_type, decode(raw, output_type=output_type, decode=decode_cfg, cfg=cfg))
+        result = evaluator(gt, decoded[1], topology=mode)
         metrics.setdefault(output_type, {})[mode] = _scalars(result)
     baseline_metrics, baseline_facts = score_baselines(cfg, gt, baseline_types(cfg), evaluator)
     metrics.update(baseline_metrics)
@@ -441,11 +450,12 @@ def evaluate(cfg: DictConfig, overrides: list[str] | None = None, trained_dir: P
         start = time.perf_counter()
         train_cfg = OmegaConf.create(trained.config)
 
-        def compute() -> tuple[raw_cache.RawOutputs, int]:
+        def compute(writer: raw_cache.FrameWriter) -> None:
             module = _load_trained(train_cfg, trained_dir)
-            return predict_raw(cfg, module, builder(cfg, "datamodule")(cfg))
+            predict_raw(cfg, module, builder(cfg, "datamodule")(cfg), writer)
 
-        raw, batches = raw_cache.load_or_compute(raw_cache.cache_path(trained_dir, data_key(cfg)), compute)
+        raw, batches = raw_cache.load_or_compute(raw_cache.cache_path(trained_dir, data_key(cfg)), compute,
+                                                 cache_min_prob(cfg))
         return _evaluate_raw(cfg, trained_dir, raw, batches, overrides, time.perf_counter() - start)
 
     return _guarded(job, f"eval {key}", work)
@@ -473,7 +483,7 @@ def predict(cfg: DictConfig, overrides: list[str] | None = None) -> TaskResult:
     (``output.types``) at ``<train run>/submissions/<split>-<output>.pkl``, each checked by our mirror of the
     devkit's ``check_results`` against the frames of that part and pickled so that NumPy 1.x and 2.x load it
     (:func:`topomask.metrics.submission_check.write_submission`). The network runs once per part; its raw
-    outputs are cached in the run (``raw_outputs/predict-<split>-<data key>.pkl``), so another decode setting or
+    outputs are cached in the run (``raw_outputs/predict-<split>-<data key>.frames``), so another decode setting or
     meta field costs no network pass. Writes no record."""
     from topomask.harness.hashing import digest
     from topomask.metrics.submission_check import SubmissionFormatError, write_submission
@@ -487,11 +497,12 @@ def predict(cfg: DictConfig, overrides: list[str] | None = None) -> TaskResult:
     part = str(cfg.predict.split)
     datamodule, keys = builder(cfg, "predict_data")(cfg, part)
 
-    def compute() -> tuple[raw_cache.RawOutputs, int]:
-        return predict_raw(cfg, _load_trained(OmegaConf.create(trained.config), trained_dir), datamodule)
+    def compute(writer: raw_cache.FrameWriter) -> None:
+        predict_raw(cfg, _load_trained(OmegaConf.create(trained.config), trained_dir), datamodule, writer)
 
     raw_key = digest({"predict": part, "data": data_key(cfg)})
-    raw, _ = raw_cache.load_or_compute(raw_cache.cache_path(trained_dir, f"predict-{part}-{raw_key}"), compute)
+    raw, _ = raw_cache.load_or_compute(raw_cache.cache_path(trained_dir, f"predict-{part}-{raw_key}"), compute,
+                                       cache_min_prob(cfg))
     decode = builder(cfg, "decoder")
     decode_cfg = OmegaConf.to_container(cfg.decode, resolve=True)
     out = trained_dir / SUBMISSIONS_DIR
