@@ -13,5 +13,5 @@ zones: null            # Near-split zone file (Lilja et al. style), required for
 global_batch_size: 8
 # photometric (TopoNet's / TopoMLP's PhotoMetricDistortionMultiViewImage, training images only) | none
 augment: photometric
-num_workers: 8
+num_workers: 6          # per rank; a SLURM task gets these + 2 CPUs (docs/cluster.md, "Memory and CPUs per node")
 pin_memory: true

@@ -215,3 +215,32 @@ def test_the_stack_datamodule_augments_training_images_by_default(tmp_path) -> N
                                       "data.augment=none"))
     off.setup("fit")
     assert off.augment is None and torch.equal(off.datasets["train"][0]["images"], val)
+
+
+class _ThreadCounts(torch.utils.data.Dataset):
+    """Each item: the OpenCV and torch thread counts of the process that loads it."""
+
+    def __len__(self) -> int:
+        return 2
+
+    def __getitem__(self, index: int) -> tuple[int, int]:
+        import cv2
+
+        return cv2.getNumThreads(), torch.get_num_threads()
+
+
+def test_loader_workers_run_one_opencv_and_one_torch_thread(tmp_path) -> None:
+    import cv2
+
+    from topomask.lit.datamodule import one_thread_worker
+
+    frames = write_frames(tmp_path, 2)
+    dm = datamodule(tmp_path, frames, batch_size=1, num_workers=1)
+    dm.setup("fit")
+    loaders = (dm.train_dataloader(), dm.predict_dataloader())
+    assert all(loader.worker_init_fn is one_thread_worker for loader in loaders)
+    assert datamodule(tmp_path, frames, num_workers=0).train_dataloader().worker_init_fn is None
+    default = cv2.getNumThreads()
+    seen = list(torch.utils.data.DataLoader(_ThreadCounts(), batch_size=None, num_workers=1,
+                                            worker_init_fn=one_thread_worker))
+    assert seen == [[1, 1], [1, 1]] and cv2.getNumThreads() == default  # the parent keeps its own

@@ -5,12 +5,16 @@ used from an editable / source install, as the configs live next to the package,
 ``${topomask_cwd:}`` is the folder the command was started in (runs, caches and reports go there).
 ``${topomask_dirname:<override_dirname>}`` turns Hydra's override-derived job name into a folder
 name: ``default`` when a job has no overrides, a hash tail when the name would be too long.
+``${topomask_slurm_mem_gb:<ranks>,<workers>,<memory model>}`` sizes a SLURM node's memory (:func:`slurm_mem_gb`);
+``${topomask_add:<a>,<b>}`` is ``a + b`` (the CPUs of a task: its workers and two).
 """
 
 from __future__ import annotations
 
 import hashlib
+import math
 import os
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Final
 
@@ -46,6 +50,20 @@ def ships_traffic_elements(source: str) -> bool:
     return source in SOURCES_WITH_TRAFFIC_ELEMENTS
 
 
+def slurm_mem_gb(ranks: int | str, workers: int | str, model: Mapping[str, float]) -> int:
+    """``mem_gb`` of a SLURM node running ``ranks`` training processes with ``workers`` DataLoader workers each:
+    ``margin x (ranks x (rank + workers x worker + collection + cuda_context) + eval)`` GiB, rounded up, from the
+    per-rank host-memory model ``model`` (``conf/launcher/submitit_slurm.yaml``'s ``slurm_memory``, measured by
+    ``benchmarks/rank_memory.py``; docs/cluster.md, "Memory and CPUs per node")."""
+    try:
+        ranks, workers = int(ranks), int(workers)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"launcher=submitit_slurm sizes a node from trainer.devices and data.num_workers as numbers, "
+                         f"got trainer.devices={ranks!r}, data.num_workers={workers!r}") from err
+    per_rank = model["rank_gib"] + workers * model["worker_gib"] + model["collection_gib"] + model["cuda_context_gib"]
+    return math.ceil(model["margin"] * (ranks * per_rank + model["eval_gib"]))
+
+
 def register_resolvers() -> None:
     """Register the ``topomask_*`` resolvers (idempotent)."""
     resolvers = {
@@ -53,6 +71,8 @@ def register_resolvers() -> None:
         "topomask_cwd": lambda: os.getcwd(),
         "topomask_dirname": _dirname,
         "topomask_ships_traffic_elements": ships_traffic_elements,
+        "topomask_slurm_mem_gb": slurm_mem_gb,
+        "topomask_add": lambda a, b: int(a) + int(b),
     }
     for name, fn in resolvers.items():
         if not OmegaConf.has_resolver(name):

@@ -434,6 +434,14 @@ def _load_frames(source: str | os.PathLike[str] | Mapping, what: str) -> Mapping
     return read_collection(path)
 
 
+def one_thread_worker(worker_id: int) -> None:
+    """DataLoader ``worker_init_fn``: one OpenCV thread in each worker (torch already runs one). OpenCV would
+    otherwise start a pool as large as the machine in every worker: 8 ranks x 8 workers x 16-128 threads on a GPU
+    node, for JPEG decoding and resizing that one core per worker keeps up with. Numerically a no-op (the same
+    operations, serially)."""
+    cv2.setNumThreads(1)
+
+
 class OpenLaneV2DataModule(pl.LightningDataModule):
     """Train / validation / predict loaders over OpenLane-V2 collections.
 
@@ -501,6 +509,7 @@ class OpenLaneV2DataModule(pl.LightningDataModule):
         kwargs: dict[str, Any] = dict(batch_size=self.per_process_batch_size, num_workers=self.num_workers,
                                       pin_memory=self.pin_memory, collate_fn=collate,
                                       persistent_workers=self.num_workers > 0,
+                                      worker_init_fn=one_thread_worker if self.num_workers > 0 else None,
                                       generator=torch.Generator().manual_seed(self.seed))
         if not shuffle:
             return DataLoader(dataset, **kwargs)
