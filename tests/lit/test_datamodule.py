@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from types import SimpleNamespace
 
+import numpy as np
 import pytest
 import torch
 
@@ -218,7 +219,7 @@ def test_the_stack_datamodule_augments_training_images_by_default(tmp_path) -> N
 
 
 class _ThreadCounts(torch.utils.data.Dataset):
-    """Each item: the OpenCV and torch thread counts of the process that loads it."""
+    """Each item: the OpenCV and torch thread counts of the process that loads it, after a threaded resize."""
 
     def __len__(self) -> int:
         return 2
@@ -226,21 +227,22 @@ class _ThreadCounts(torch.utils.data.Dataset):
     def __getitem__(self, index: int) -> tuple[int, int]:
         import cv2
 
+        cv2.resize(np.zeros((1200, 1600, 3), np.uint8), (800, 600))
         return cv2.getNumThreads(), torch.get_num_threads()
 
 
 def test_loader_workers_run_one_opencv_and_one_torch_thread(tmp_path) -> None:
+    """Also after the parent has used OpenCV's thread pool (where setting it inside a forked worker deadlocks)."""
     import cv2
 
-    from topomask.lit.datamodule import one_thread_worker
+    from topomask.lit.datamodule import OneThreadWorkersLoader
 
+    cv2.resize(np.zeros((1200, 1600, 3), np.uint8), (800, 600))
     frames = write_frames(tmp_path, 2)
     dm = datamodule(tmp_path, frames, batch_size=1, num_workers=1)
     dm.setup("fit")
-    loaders = (dm.train_dataloader(), dm.predict_dataloader())
-    assert all(loader.worker_init_fn is one_thread_worker for loader in loaders)
-    assert datamodule(tmp_path, frames, num_workers=0).train_dataloader().worker_init_fn is None
+    assert all(isinstance(loader, OneThreadWorkersLoader) for loader in (dm.train_dataloader(),
+                                                                          dm.predict_dataloader()))
     default = cv2.getNumThreads()
-    seen = list(torch.utils.data.DataLoader(_ThreadCounts(), batch_size=None, num_workers=1,
-                                            worker_init_fn=one_thread_worker))
+    seen = list(OneThreadWorkersLoader(_ThreadCounts(), batch_size=None, num_workers=1))
     assert seen == [[1, 1], [1, 1]] and cv2.getNumThreads() == default  # the parent keeps its own

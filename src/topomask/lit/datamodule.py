@@ -159,7 +159,28 @@ class EpochShuffleSampler(DistributedSampler):
         return ((epoch, int(index)) for index in order)
 
 
-class ResumableDataLoader(DataLoader):
+class OneThreadWorkersLoader(DataLoader):
+    """DataLoader whose worker processes run one OpenCV thread each (torch already gives them one).
+
+    OpenCV would otherwise run a pool as large as the machine in every worker: 8 ranks x 6 workers x 16-128
+    threads on a GPU node, for JPEG decoding and resizing that one core per worker keeps up with. The setting is
+    inherited: the workers are forked while the parent's OpenCV is set to one thread, which is restored right
+    after. (``cv2.setNumThreads`` inside a forked worker deadlocks once the parent has used OpenCV's pool.)
+    Numerically a no-op: the same operations, serially.
+    """
+
+    def _get_iterator(self) -> Any:
+        if self.num_workers == 0:
+            return super()._get_iterator()
+        previous = cv2.getNumThreads()
+        cv2.setNumThreads(1)
+        try:
+            return super()._get_iterator()
+        finally:
+            cv2.setNumThreads(previous)
+
+
+class ResumableDataLoader(OneThreadWorkersLoader):
     """Training DataLoader that continues an epoch where a resumed run left it (exact mid-epoch resume).
 
     Lightning restores a training loader's position only if the loader implements ``state_dict`` /
@@ -434,14 +455,6 @@ def _load_frames(source: str | os.PathLike[str] | Mapping, what: str) -> Mapping
     return read_collection(path)
 
 
-def one_thread_worker(worker_id: int) -> None:
-    """DataLoader ``worker_init_fn``: one OpenCV thread in each worker (torch already runs one). OpenCV would
-    otherwise start a pool as large as the machine in every worker: 8 ranks x 8 workers x 16-128 threads on a GPU
-    node, for JPEG decoding and resizing that one core per worker keeps up with. Numerically a no-op (the same
-    operations, serially)."""
-    cv2.setNumThreads(1)
-
-
 class OpenLaneV2DataModule(pl.LightningDataModule):
     """Train / validation / predict loaders over OpenLane-V2 collections.
 
@@ -509,10 +522,9 @@ class OpenLaneV2DataModule(pl.LightningDataModule):
         kwargs: dict[str, Any] = dict(batch_size=self.per_process_batch_size, num_workers=self.num_workers,
                                       pin_memory=self.pin_memory, collate_fn=collate,
                                       persistent_workers=self.num_workers > 0,
-                                      worker_init_fn=one_thread_worker if self.num_workers > 0 else None,
                                       generator=torch.Generator().manual_seed(self.seed))
         if not shuffle:
-            return DataLoader(dataset, **kwargs)
+            return OneThreadWorkersLoader(dataset, **kwargs)
         world, rank = self._processes()
         sampler = EpochShuffleSampler(dataset, num_replicas=world, rank=rank, shuffle=True, seed=self.seed)
         return ResumableDataLoader(dataset, sampler=sampler, resume_position=self.fit_position, **kwargs)
