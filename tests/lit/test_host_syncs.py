@@ -38,3 +38,31 @@ def test_the_patched_methods_are_restored_and_count_nothing_afterwards() -> None
     assert {name: getattr(torch.Tensor, name) for name in before} == before and torch.tensor is factory
     torch.zeros(2).cpu().sum().item()
     assert syncs.total_calls == 1 and syncs.total_ops == 0
+
+
+def _step_syncs(batch_size: int) -> HostSyncCounter:
+    """The host syncs of one tiny-preset training step (forward, losses, backward) at ``batch_size``, with the rig
+    digests the loader's collate gives every batch."""
+    from tests.lit.builders import random_batch, tiny_config
+    from topomask.lit.factory import module_from_config
+    from topomask.model.bev import rig_digest
+
+    torch.manual_seed(0)
+    module = module_from_config(tiny_config())
+    batch = random_batch(batch_size, use_lidar=False)
+    batch["rigs"] = [rig_digest(k, e) for k, e in zip(batch["intrinsics"], batch["cam_to_ego"])]
+    with HostSyncCounter() as syncs:
+        _, losses = module.compute_losses(batch)
+        losses["loss"].backward()
+    return syncs
+
+
+def test_a_training_steps_host_syncs_do_not_grow_with_the_batch() -> None:
+    """The Hungarian costs leave the device and the indices come back once per matching, not per image, and the
+    pooling tables are looked up by the loader's rig digests: a step at batch 3 makes as many host transfers as one
+    at batch 1 (before: one ``.numpy()`` per image per matching, and a ``.to("cpu")`` + ``.numpy()`` pair per
+    calibration tensor of each sample)."""
+    _step_syncs(1)  # the first step of a process also makes the deformable attention's level-size constants
+    one, three = _step_syncs(1), _step_syncs(3)
+    assert one.total_calls > 0
+    assert three.calls == one.calls and three.ops == one.ops, (one.summary(), three.summary())

@@ -7,8 +7,12 @@ The step also holds the host-sync budget (:class:`topomask.lit.host_syncs.HostSy
 that would make a GPU step wait for the device). Counted on 2026-12-24 at 1edf959: 46 calls (11 ``.cpu()`` and 13
 ``.numpy()``, the Hungarian matcher's per matching; 17 ``torch.tensor(..., device=)``, 16 of them the deformable
 attention's level sizes, one per call; 3 ``bool()``, 2 ``.to("cpu")``) and 5 operators (4 ``_local_scalar_dense``,
-1 ``nonzero``). The level sizes are now made once for every layer: 34 calls. :data:`MAX_SYNC_CALLS` and
-:data:`MAX_SYNC_OPS` are the counts: a change that adds a sync fails here, and one that removes syncs lowers them.
+1 ``nonzero``). The level sizes are now made once for every layer: 34 calls. The batch carries the rig digests its
+loader computes on the host (``batch["rigs"]``), so the pooling-table lookup no longer copies each sample's
+calibration to the host (2 ``.to("cpu")`` and 2 ``.numpy()`` fewer): 30 calls, the Hungarian matcher's 11 ``.cpu()``
+and 11 ``.numpy()`` among them, one each per matching whatever the batch (``tests/lit/test_host_syncs.py``).
+:data:`MAX_SYNC_CALLS` and :data:`MAX_SYNC_OPS` are the counts: a change that adds a sync fails here, and one that
+removes syncs lowers them.
 """
 
 from __future__ import annotations
@@ -21,10 +25,11 @@ from tests.lit.builders import camera_rig
 from topomask.harness.resolvers import CONF_DIR
 from topomask.lit.factory import module_from_config
 from topomask.lit.host_syncs import HostSyncCounter
+from topomask.model.bev import rig_digest
 from topomask.model.targets import LaneTargets
 from topomask.raster import BevGrid, build_targets
 
-MAX_SYNC_CALLS = 34
+MAX_SYNC_CALLS = 30
 MAX_SYNC_OPS = 5
 
 
@@ -56,11 +61,12 @@ def test_paper_preset_hyper_parameters_and_one_step() -> None:
     targets = LaneTargets.from_frame_targets(build_targets([line], BevGrid.paper()), torch.zeros(1, 1).numpy())
     intrinsics, cam_to_ego = camera_rig(1, 7, (64, 96))
     batch = {"images": torch.rand(1, 7, 3, 64, 96), "intrinsics": intrinsics, "cam_to_ego": cam_to_ego,
-             "lidar": None, "targets": [targets]}
+             "lidar": None, "targets": [targets], "rigs": [rig_digest(intrinsics[0], cam_to_ego[0])]}
     with HostSyncCounter() as syncs:
         outputs, losses = module.compute_losses(batch)
         losses["loss"].backward()
     assert syncs.total_calls <= MAX_SYNC_CALLS and syncs.total_ops <= MAX_SYNC_OPS, syncs.summary()
+    assert "Tensor.to" not in syncs.calls, syncs.summary()
     assert outputs["pred_masks"].shape == (1, 200, 200, 104)
     assert outputs["pred_offsets"].shape == (1, 200, 2, 200, 104)
     assert outputs["pred_beziers"].shape == (1, 200, 4, 3) and outputs["pred_topology"].shape == (1, 200, 200)

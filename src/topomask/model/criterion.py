@@ -118,14 +118,14 @@ class SetCriterion(nn.Module):
         query_idx = torch.cat([src for src, _ in indices]).to(device)
         target_classes = torch.full(logits.shape[:2], NUM_DIRECTIONS, dtype=torch.int64, device=device)
         target_classes[batch_idx, query_idx] = torch.cat(
-            [t.labels[tgt].to(device) for t, (_, tgt) in zip(targets, indices)])
+            [t.labels.to(device)[tgt] for t, (_, tgt) in zip(targets, indices)])
         losses = {"loss_cls": w.cls * F.cross_entropy(logits.transpose(1, 2), target_classes,
                                                       self.class_weight.to(logits.dtype))}
         if "pred_topology" in outputs:
             losses["loss_topology"] = self.topology_loss(outputs["pred_topology"], targets, indices)
 
         def matched(field: str) -> Tensor:
-            return torch.cat([getattr(t, field)[tgt].to(device) for t, (_, tgt) in zip(targets, indices)])
+            return torch.cat([getattr(t, field).to(device)[tgt] for t, (_, tgt) in zip(targets, indices)])
 
         # matched queries by one flat index_select: its backward is an index_add of unique rows, far cheaper on
         # CPU than the accumulating index_put of advanced indexing [batch_idx, query_idx] (same values)

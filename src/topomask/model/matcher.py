@@ -12,7 +12,7 @@ with the paper's ``λ_cls = 2, λ_BCE = 5, λ_Dice = 5, λ_reg = 5``, following 
 
 The costs of every image are computed in one batched pass (predictions of all images against the
 targets of all images) and then split per image, so any batch size works; each image is assigned
-with ``scipy.optimize.linear_sum_assignment``.
+with ``scipy.optimize.linear_sum_assignment`` (:func:`topomask.model.assignment.hungarian`).
 """
 
 from __future__ import annotations
@@ -21,9 +21,9 @@ from typing import Literal
 
 import torch
 import torch.nn.functional as F
-from scipy.optimize import linear_sum_assignment
 from torch import Tensor, nn
 
+from topomask.model.assignment import hungarian
 from topomask.model.targets import LaneTargets, point_sample
 
 MatcherKind = Literal["mm", "ml1m"]
@@ -68,7 +68,8 @@ class HungarianMatcher(nn.Module):
     @torch.no_grad()
     def cost_matrices(self, outputs: dict[str, Tensor], targets: list[LaneTargets],
                       generator: torch.Generator | None = None) -> list[Tensor]:
-        """Cost matrices ``(Q, L_b)`` per image (float32, CPU)."""
+        """Cost matrices ``(Q, L_b)`` per image (float32, on the predictions' device: :func:`hungarian` copies them
+        to the host at once)."""
         logits = outputs["pred_logits"]
         batch, num_queries = logits.shape[:2]
         if len(targets) != batch:
@@ -77,7 +78,7 @@ class HungarianMatcher(nn.Module):
             raise ValueError("matcher 'ml1m' has a Bezier L1 cost but the model has no Bezier head (bezier_head=False)")
         sizes = [len(t) for t in targets]
         if sum(sizes) == 0:
-            return [logits.new_zeros((num_queries, 0), dtype=torch.float32).cpu() for _ in targets]
+            return [logits.new_zeros((num_queries, 0), dtype=torch.float32) for _ in targets]
         device = logits.device
         with torch.autocast(device_type=device.type, enabled=False):
             probs = logits.float().flatten(0, 1).softmax(-1)  # (B*Q, 5)
@@ -94,7 +95,7 @@ class HungarianMatcher(nn.Module):
                 pred_bez = outputs["pred_beziers"].float().flatten(0, 1).flatten(1)
                 tgt_bez = torch.cat([t.beziers for t in targets]).to(device).float().flatten(1)
                 cost = cost + self.cost_bezier * torch.cdist(pred_bez, tgt_bez, p=1)
-        cost = cost.view(batch, num_queries, -1).cpu()
+        cost = cost.view(batch, num_queries, -1)
         return [c[b] for b, c in enumerate(cost.split(sizes, dim=-1))]
 
     @torch.no_grad()
@@ -103,13 +104,10 @@ class HungarianMatcher(nn.Module):
         """Assign queries to lanes.
 
         Returns:
-            per image ``(query_idx, target_idx)`` int64 tensors of length ``min(Q, L_b)``, sorted by query.
+            per image ``(query_idx, target_idx)`` int64 tensors of length ``min(Q, L_b)``, sorted by query, on the
+            predictions' device (:func:`topomask.model.assignment.hungarian`: one copy each way per matching).
         """
-        indices = []
-        for cost in self.cost_matrices(outputs, targets, generator):
-            rows, cols = linear_sum_assignment(cost.numpy())
-            indices.append((torch.as_tensor(rows, dtype=torch.int64), torch.as_tensor(cols, dtype=torch.int64)))
-        return indices
+        return hungarian(self.cost_matrices(outputs, targets, generator), outputs["pred_logits"].device)
 
 
 def build_matcher(kind: MatcherKind, cost_class: float = 2.0, cost_mask: float = 5.0, cost_dice: float = 5.0,

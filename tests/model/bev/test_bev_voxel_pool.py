@@ -13,6 +13,7 @@ from topomask.model.bev.voxel_pool import (
     build_pooling_table,
     calibration_key,
     naive_voxel_pool,
+    rig_digest,
     voxel_pool,
 )
 from topomask.raster.grid import BevGrid
@@ -155,6 +156,9 @@ def test_cache_reuses_tables_per_rig_and_evicts_lru() -> None:
     key_b = calibration_key(K, E_b, IMAGE_HW, FEATURE_HW)
     assert key_b != key_a
     assert calibration_key(K, E, IMAGE_HW, (4, 6)) != key_a  # same rig, other feature map
+    # the loader's digest (computed on the host) gives the key the tensors give
+    assert calibration_key(K, E, IMAGE_HW, FEATURE_HW, rig=rig_digest(K, E)) == key_a
+    assert calibration_key(K, E, IMAGE_HW, FEATURE_HW, rig=rig_digest(K, E_b)) == key_b
     table_a = cache.get(key_a, lambda: build(E))
     assert cache.get(key_a, lambda: build(E)) is table_a
     cache.get(key_b, lambda: build(E_b))

@@ -14,6 +14,7 @@ from topomask.model.bev.voxel_pool import (
     build_pooling_table,
     calibration_key,
     naive_voxel_pool,
+    rig_digest,
     voxel_pool,
 )
 
@@ -36,6 +37,7 @@ __all__ = [
     "calibration_key",
     "load_resnet",
     "naive_voxel_pool",
+    "rig_digest",
     "rig_from_calibration",
     "rig_from_frame",
     "validate_lidar_sweep",

@@ -186,10 +186,12 @@ class BevEncoder(nn.Module):
         return fuse_pyramid(pv, self.lift_stride)
 
     def pooling_table(
-        self, intrinsics: Tensor, cam_to_ego: Tensor, image_hw: tuple[int, int], feature_hw: tuple[int, int]
+        self, intrinsics: Tensor, cam_to_ego: Tensor, image_hw: tuple[int, int], feature_hw: tuple[int, int],
+        rig: str | None = None,
     ) -> PoolingTable:
-        """The cached (or freshly built) pooling table of one sample's rig, ``(N, 3, 3)`` / ``(N, 4, 4)``."""
-        key = calibration_key(intrinsics, cam_to_ego, image_hw, feature_hw)
+        """The cached (or freshly built) pooling table of one sample's rig, ``(N, 3, 3)`` / ``(N, 4, 4)``; ``rig``:
+        its :func:`~topomask.model.bev.voxel_pool.rig_digest` when the loader computed it."""
+        key = calibration_key(intrinsics, cam_to_ego, image_hw, feature_hw, rig)
         return self.tables.get(
             key,
             lambda: build_pooling_table(intrinsics.detach(), cam_to_ego.detach(), image_hw, feature_hw,
@@ -197,14 +199,15 @@ class BevEncoder(nn.Module):
         )
 
     def splat(self, depth: Tensor, context: Tensor, intrinsics: Tensor, cam_to_ego: Tensor,
-              image_hw: tuple[int, int]) -> Tensor:
-        """Pool ``depth (B, N, D, h, w)`` x ``context (B, N, C, h, w)`` into ``(B, C, Z, H_bev, W_bev)``."""
+              image_hw: tuple[int, int], rigs: Sequence[str] | None = None) -> Tensor:
+        """Pool ``depth (B, N, D, h, w)`` x ``context (B, N, C, h, w)`` into ``(B, C, Z, H_bev, W_bev)``; ``rigs``:
+        the samples' rig digests, when the loader computed them."""
         b, h, w = depth.shape[0], depth.shape[3], depth.shape[4]
         c = context.shape[2]
         grid = self.grid
         pooled = []
         for i in range(b):
-            table = self.pooling_table(intrinsics[i], cam_to_ego[i], image_hw, (h, w))
+            table = self.pooling_table(intrinsics[i], cam_to_ego[i], image_hw, (h, w), rigs[i] if rigs else None)
             depth_flat = depth[i].permute(0, 2, 3, 1).reshape(-1)  # (N*h*w*D,): index m*D + d
             feat_flat = context[i].permute(0, 2, 3, 1).reshape(-1, c)  # (N*h*w, C): index m
             pooled.append(voxel_pool(depth_flat, feat_flat, table, self.pool_backend))
@@ -212,7 +215,8 @@ class BevEncoder(nn.Module):
         return voxels.permute(0, 4, 1, 2, 3)
 
     def forward_features(
-        self, images: Tensor, intrinsics: Tensor, cam_to_ego: Tensor, lidar: Sequence[Tensor] | None = None
+        self, images: Tensor, intrinsics: Tensor, cam_to_ego: Tensor, lidar: Sequence[Tensor] | None = None,
+        rigs: Sequence[str] | None = None,
     ) -> BevEncoderOutput:
         """Run the encoder and return every intermediate (see :class:`BevEncoderOutput`).
 
@@ -223,6 +227,8 @@ class BevEncoder(nn.Module):
             cam_to_ego: ``(B, N, 4, 4)`` camera -> ego (metres).
             lidar: ``B`` sweeps ``(P_b, 4)`` ``[x, y, z, intensity]`` in the ego frame, or ``None``
                 (required iff ``use_lidar``).
+            rigs: ``B`` rig digests (``batch["rigs"]``, computed on the host by the loader), or ``None`` to compute
+                them here (a device-to-host copy per sample on a GPU).
         """
         self._validate(images, intrinsics, cam_to_ego, lidar)
         b, n, _, height, width = images.shape
@@ -232,15 +238,16 @@ class BevEncoder(nn.Module):
         h, w = depth.shape[-2:]
         depth = depth.view(b, n, -1, h, w)
         context = context.view(b, n, -1, h, w)
-        camera_voxels = self.splat(depth, context, intrinsics, cam_to_ego, (height, width))
+        camera_voxels = self.splat(depth, context, intrinsics, cam_to_ego, (height, width), rigs)
         lidar_voxels = self.lidar(lidar) if self.lidar is not None else None
         fused = camera_voxels if lidar_voxels is None else torch.cat([camera_voxels, lidar_voxels.to(camera_voxels)], 1)
         bev = self.collapse(fused.flatten(1, 2))  # (B, C * Z, H, W), channel-major
         return BevEncoderOutput(self.neck(bev), camera_voxels, lidar_voxels, depth, pv)
 
     def forward(
-        self, images: Tensor, intrinsics: Tensor, cam_to_ego: Tensor, lidar: Sequence[Tensor] | None = None
+        self, images: Tensor, intrinsics: Tensor, cam_to_ego: Tensor, lidar: Sequence[Tensor] | None = None,
+        rigs: Sequence[str] | None = None,
     ) -> list[Tensor]:
         """BEV maps ``[(B, C_BEV, H, W), (B, C_BEV, H/2, W/2), (B, C_BEV, H/4, W/4)]``; see
         :meth:`forward_features` for the arguments."""
-        return self.forward_features(images, intrinsics, cam_to_ego, lidar).bev
+        return self.forward_features(images, intrinsics, cam_to_ego, lidar, rigs).bev

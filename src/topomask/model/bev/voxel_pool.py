@@ -148,15 +148,25 @@ def build_pooling_table(
     )
 
 
-def calibration_key(
-    intrinsics: Tensor, cam_to_ego: Tensor, image_hw: tuple[int, int], feature_hw: tuple[int, int]
-) -> str:
-    """Hash identifying a rig + image transform: SHA-1 of the float64 calibration bytes and the sizes."""
+def rig_digest(intrinsics: Tensor, cam_to_ego: Tensor) -> str:
+    """SHA-1 of a rig's float64 calibration bytes, ``(N, 3, 3)`` / ``(N, 4, 4)``. The DataLoader workers compute it
+    for each sample (``batch["rigs"]``, :func:`topomask.lit.datamodule.collate`) while the tensors are still on the
+    host; computed from device tensors it costs a blocking copy per sample."""
     digest = hashlib.sha1()
     for t in (intrinsics, cam_to_ego):
         digest.update(np.ascontiguousarray(t.detach().to("cpu", torch.float64).numpy()).tobytes())
-    digest.update(repr((tuple(image_hw), tuple(feature_hw), str(intrinsics.device))).encode())
     return digest.hexdigest()
+
+
+def calibration_key(
+    intrinsics: Tensor, cam_to_ego: Tensor, image_hw: tuple[int, int], feature_hw: tuple[int, int],
+    rig: str | None = None,
+) -> str:
+    """Hash identifying a rig + image transform on a device: the rig's :func:`rig_digest` (``rig`` when given,
+    so that nothing leaves the device), the sizes and the tensors' device."""
+    rig = rig if rig is not None else rig_digest(intrinsics, cam_to_ego)
+    sizes = repr((tuple(image_hw), tuple(feature_hw), str(intrinsics.device)))
+    return hashlib.sha1(f"{rig}|{sizes}".encode()).hexdigest()
 
 
 class PoolingTableCache:

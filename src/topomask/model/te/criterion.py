@@ -30,10 +30,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import torch
-from scipy.optimize import linear_sum_assignment
 from torch import Tensor, nn
 from torchvision.ops import box_convert, generalized_box_iou
 
+from topomask.model.assignment import hungarian
 from topomask.model.criterion import sigmoid_focal_loss
 from topomask.model.te.targets import TeTargets
 
@@ -66,12 +66,12 @@ class TeMatcher(nn.Module):
 
     @torch.no_grad()
     def forward(self, logits: Tensor, boxes: Tensor, targets: list[TeTargets]) -> list[tuple[Tensor, Tensor]]:
-        """``logits (B, Q, 13)``, ``boxes (B, Q, 4)`` -> per image ``(query_idx, target_idx)`` int64 (CPU)."""
-        indices = []
+        """``logits (B, Q, 13)``, ``boxes (B, Q, 4)`` -> per image ``(query_idx, target_idx)`` int64 on the logits'
+        device (:func:`topomask.model.assignment.hungarian`: one copy each way per matching)."""
+        costs = []
         for b, target in enumerate(targets):
             if len(target) == 0:
-                empty = torch.zeros(0, dtype=torch.int64)
-                indices.append((empty, empty))
+                costs.append(logits.new_zeros((logits.shape[1], 0), dtype=torch.float32))
                 continue
             prob = logits[b].float().sigmoid()
             labels = target.labels.to(prob.device)
@@ -81,9 +81,8 @@ class TeMatcher(nn.Module):
             cost = (self.cost_class * (pos[:, labels] - neg[:, labels])
                     + self.cost_bbox * torch.cdist(boxes[b].float(), tgt_boxes, p=1)
                     - self.cost_giou * generalized_box_iou(_xyxy(boxes[b].float()), _xyxy(tgt_boxes)))
-            rows, cols = linear_sum_assignment(cost.cpu().numpy())
-            indices.append((torch.as_tensor(rows, dtype=torch.int64), torch.as_tensor(cols, dtype=torch.int64)))
-        return indices
+            costs.append(cost)
+        return hungarian(costs, logits.device)
 
 
 def _box_terms(pred: Tensor, target: Tensor, count: float, weights: TeLossWeights) -> tuple[Tensor, Tensor]:
