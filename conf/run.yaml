@@ -65,7 +65,7 @@ hashing:
   trainer_exclude: [accelerator, devices, num_nodes, strategy, enable_progress_bar,
                     log_every_n_steps, enable_model_summary, default_root_dir, sync_batchnorm]
   # data keys that locate or cache the data without changing it
-  data_exclude: [root, cache_dir, num_workers, pin_memory]
+  data_exclude: [root, cache_dir, num_workers, pin_memory, pooling_tables]
 
 # Periodic checkpoints into <job>/checkpoints/last.ckpt (pinned dirpath), so a killed job resumes from its last
 # save: every n optimisation steps (the CPU default), or, with checkpoint_every_n_steps: null, every

@@ -15,3 +15,6 @@ global_batch_size: 8
 augment: photometric
 num_workers: 6          # per rank; a SLURM task gets these + 2 CPUs (docs/cluster.md, "Memory and CPUs per node")
 pin_memory: true
+# where the BEV encoder's pooling tables are built: loader (each worker builds its samples' on the host: one rig per
+# log would thrash the encoder's device cache) | model (the encoder builds and caches them); never hashed
+pooling_tables: loader

@@ -23,7 +23,7 @@ hydra:
 # CPUs per node"); mem_gb = margin x (ranks x (rank + workers x worker + collection + cuda_context) + eval)
 slurm_memory:
   rank_gib: 2.3            # the rank process with the paper model (TE on) built on the host, before workers: measured
-  worker_gib: 0.31         # each DataLoader worker, its batches in /dev/shm included (PSS): measured
+  worker_gib: 0.55         # each DataLoader worker, its batches and pooling tables in /dev/shm included (PSS): measured
   collection_gib: 1.0      # the frame collections a rank holds: Subset A's ~22k train frames x 35 kB, plus val
   cuda_context_gib: 2.0    # a CUDA context's host memory: not measured (no GPU yet), a budget
   eval_gib: 3.0            # rank 0's evaluation, streamed raw cache + predictions: 2.4 measured at 10,000 frames

@@ -115,16 +115,16 @@ def test_loggers_build_or_name_the_missing_package(name: str, tmp_path) -> None:
 
 
 def test_submitit_sizes_memory_and_cpus_from_the_measured_rank_model() -> None:
-    """8 ranks with 6 workers each: 1.25 x (8 x (2.3 + 6 x 0.31 + 1.0 + 2.0) + 3.0) = 75.4, so 76 GB (64 before, for
-    8 ranks whose workers alone measured 4.05 GiB a rank at 8 workers); each task gets its workers + 2 CPUs."""
+    """8 ranks with 6 workers each: 1.25 x (8 x (2.3 + 6 x 0.55 + 1.0 + 2.0) + 3.0) = 89.75, so 90 GB (64 before, for
+    8 ranks whose workers alone measured 4.79 GiB a rank at 8 workers); each task gets its workers + 2 CPUs."""
     from topomask.harness.resolvers import slurm_mem_gb
 
     cfg = _hydra_cfg("trainer=ddp", "launcher=submitit_slurm", "data=openlane_v2", "data.root=/data")
     launcher = cfg.hydra.launcher
     assert cfg.data.num_workers == 6 and cfg.trainer.devices == 8
-    assert (launcher.cpus_per_task, launcher.mem_gb) == (8, 76)
+    assert (launcher.cpus_per_task, launcher.mem_gb) == (8, 90)
     wider = _hydra_cfg("trainer=ddp", "launcher=submitit_slurm", "data=openlane_v2", "data.root=/data",
                        "data.num_workers=10", "trainer.devices=4")
-    assert (wider.hydra.launcher.cpus_per_task, wider.hydra.launcher.mem_gb) == (12, 46)
+    assert (wider.hydra.launcher.cpus_per_task, wider.hydra.launcher.mem_gb) == (12, 58)
     with pytest.raises(ValueError, match=r"trainer\.devices='auto'"):
         slurm_mem_gb("auto", 6, cfg.slurm_memory)

@@ -218,6 +218,31 @@ def test_the_stack_datamodule_augments_training_images_by_default(tmp_path) -> N
     assert off.augment is None and torch.equal(off.datasets["train"][0]["images"], val)
 
 
+def test_real_data_batches_carry_the_encoders_pooling_tables(tmp_path) -> None:
+    """data=openlane_v2 (``data.pooling_tables: loader``): a worker builds each sample's table, equal to the one the
+    model's encoder would build; the synthetic world leaves them to the encoder."""
+    from topomask.harness.pipeline import builder
+
+    frames = write_frames(tmp_path, 2)
+    for part in ("train", "val"):
+        write_collection(tmp_path / f"data_dict_subset_A_{part}.pkl", frames)
+    cfg = _stack_cfg("data=openlane_v2", f"data.root={tmp_path}", "data.image_preprocess=tiny",
+                     "data.global_batch_size=2", "data.num_workers=1")
+    dm = stack.datamodule(cfg)
+    dm.setup("fit")
+    batch = next(iter(dm.train_dataloader()))
+    encoder = builder(cfg, "module")(cfg).bev_encoder
+    image_hw = tuple(batch["images"].shape[-2:])
+    feature_hw = (image_hw[0] // encoder.lift_stride, image_hw[1] // encoder.lift_stride)
+    assert len(batch["pooling_tables"]) == 2
+    for i, table in enumerate(batch["pooling_tables"]):
+        expected = encoder.pooling_table(batch["intrinsics"][i], batch["cam_to_ego"][i], image_hw, feature_hw)
+        assert all(torch.equal(getattr(table, k), getattr(expected, k)) for k in table._tensors())
+    assert stack.loader_pooling_tables(_stack_cfg()) is None
+    with pytest.raises(ValueError, match=r"data\.pooling_tables must be 'loader' or 'model'"):
+        stack.loader_pooling_tables(_stack_cfg("data=openlane_v2", "data.root=/x", "data.pooling_tables=gpu"))
+
+
 class _ThreadCounts(torch.utils.data.Dataset):
     """Each item: the OpenCV and torch thread counts of the process that loads it, after a threaded resize."""
 

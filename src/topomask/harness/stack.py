@@ -321,8 +321,27 @@ def datamodule(cfg: DictConfig, predict: tuple[Mapping[Any, Any], str] | None = 
         representation=cfg.data.representation, batch_size=global_batch, augment=augment,
         num_workers=int(cfg.data.num_workers), pin_memory=bool(cfg.data.pin_memory), seed=int(cfg.seed),
         mask_px=int(targets.get("mask_px", MASK_THICKNESS_PX)), band_px=float(targets.get("band_px", FG_BAND_PX)),
-        traffic_elements=te_enabled(cfg),
+        traffic_elements=te_enabled(cfg), pooling_tables=loader_pooling_tables(cfg),
     )
+
+
+def loader_pooling_tables(cfg: DictConfig) -> Any:
+    """The :class:`~topomask.model.bev.PoolingTableBuilder` of ``cfg.bev`` when ``data.pooling_tables: loader``
+    (the workers build each sample's table; the real-data sets, where one rig per log would thrash the encoder's
+    cache), else ``None`` (the encoder builds and caches them: the synthetic worlds, a handful of rigs)."""
+    where = str(cfg.data.get("pooling_tables", "model"))
+    if where not in ("loader", "model"):
+        raise ValueError(f"data.pooling_tables must be 'loader' or 'model', got {where!r}")
+    if where == "model":
+        return None
+    from topomask.model.bev import PoolingTableBuilder
+    from topomask.model.bev.encoder import encoder_depths
+
+    bev = cfg.bev
+    grid = bev_grid(cfg)
+    depths = encoder_depths(grid, float(bev.depth_min), float(bev.depth_step),
+                            None if bev.get("depth_max") is None else float(bev.depth_max))
+    return PoolingTableBuilder(depths, grid, int(bev.lift_stride))
 
 
 def predict_frames(cfg: DictConfig, part: str) -> tuple[dict[Any, Any], str]:

@@ -26,7 +26,7 @@ from torch.utils.data import DataLoader, Dataset, DistributedSampler
 
 from topomask.av2 import read_lidar_sweep
 from topomask.gt.formats import read_collection
-from topomask.model.bev import ImagePreprocess, rig_digest
+from topomask.model.bev import ImagePreprocess, PoolingTableBuilder, rig_digest
 from topomask.model.bev.presets import RING_CAMERAS
 from topomask.model.targets import LaneTargets
 from topomask.model.te import TeImageTransform, TeTargets
@@ -300,13 +300,17 @@ class OpenLaneV2Dataset(Dataset):
             its content window), ``te_size`` ``(width, height)`` of the original front image
             in pixels and ``te_targets`` (:meth:`TeTargets.from_annotation`; a frame without traffic elements has
             empty ones). Off, samples are exactly the lane-only ones.
+        pooling_tables: the BEV encoder's :class:`~topomask.model.bev.PoolingTableBuilder`: each sample gains its
+            ``pooling_table``, built here (in the worker) from its network-input calibration; ``None``: the encoder
+            builds and caches them.
     """
 
     def __init__(self, frames: Mapping[Hashable, Mapping[str, Any]], data_root: str | os.PathLike[str], grid: BevGrid,
                  preprocess: ImagePreprocess, cameras: Sequence[str] = RING_CAMERAS, use_lidar: bool = False,
                  representation: str = "centerline", augment: PhotometricAugment | None = None,
                  augment_seed: int = 0, check_files: bool = True, mask_px: int = MASK_THICKNESS_PX,
-                 band_px: float = FG_BAND_PX, traffic_elements: bool = False) -> None:
+                 band_px: float = FG_BAND_PX, traffic_elements: bool = False,
+                 pooling_tables: PoolingTableBuilder | None = None) -> None:
         if representation not in LINE_KEYS:
             raise ValueError(f"representation must be one of {sorted(LINE_KEYS)}, got {representation!r}")
         self.keys = sorted(frames)
@@ -317,6 +321,7 @@ class OpenLaneV2Dataset(Dataset):
         self.augment, self.augment_seed = augment, augment_seed
         self.mask_px, self.band_px = mask_px, band_px
         self.te_transform = TeImageTransform(preprocess.scale) if traffic_elements else None
+        self.pooling_tables = pooling_tables
         if traffic_elements and (preprocess.front_camera not in self.cameras or representation != "centerline"):
             raise ValueError(f"traffic_elements=True needs the front camera {preprocess.front_camera!r} among the "
                              f"cameras {list(self.cameras)} and representation='centerline' (lane-TE topology is "
@@ -413,6 +418,9 @@ class OpenLaneV2Dataset(Dataset):
             "cam_to_ego": torch.as_tensor(np.stack(extrinsics), dtype=torch.float32),
             "targets": self.targets(key) if "annotation" in frame else None,
         }
+        if self.pooling_tables is not None:
+            sample["pooling_table"] = self.pooling_tables(sample["intrinsics"], sample["cam_to_ego"],
+                                                          tuple(stacked.shape[-2:]))
         if lidar_path is not None:
             sample["lidar"] = torch.from_numpy(read_lidar_sweep(lidar_path))
         if self.te_transform is not None:
@@ -431,7 +439,8 @@ def collate(samples: list[dict[str, Any]]) -> dict[str, Any]:
     cache, computed here on the host: :func:`topomask.model.bev.voxel_pool.rig_digest`), ``lidar`` (list of
     ``(P_b, 4)`` or ``None``), ``targets`` (list of LaneTargets; ``None`` for a frame without annotation, e.g. the
     public test split, which only the predict loader reads); with traffic elements also ``te_images (B, 3, H',
-    W')``, ``te_sizes (B, 2)`` and ``te_targets`` (list of TeTargets or ``None``)."""
+    W')``, ``te_sizes (B, 2)`` and ``te_targets`` (list of TeTargets or ``None``); with loader-built pooling tables
+    ``pooling_tables`` (list of :class:`~topomask.model.bev.PoolingTable`)."""
     batch = {
         "keys": [s["key"] for s in samples],
         "images": torch.stack([s["images"] for s in samples]),
@@ -441,6 +450,8 @@ def collate(samples: list[dict[str, Any]]) -> dict[str, Any]:
         "lidar": [s["lidar"] for s in samples] if "lidar" in samples[0] else None,
         "targets": [s["targets"] for s in samples],
     }
+    if "pooling_table" in samples[0]:
+        batch["pooling_tables"] = [s["pooling_table"] for s in samples]
     if "te_image" in samples[0]:
         batch.update(te_images=torch.stack([s["te_image"] for s in samples]),
                      te_sizes=torch.stack([s["te_size"] for s in samples]),
@@ -474,6 +485,7 @@ class OpenLaneV2DataModule(pl.LightningDataModule):
             The training loader resumes mid-epoch at the batch the fit loop resumes at (:class:`ResumableDataLoader`).
         mask_px, band_px: target mask thickness and offset / height band radius in pixels.
         traffic_elements: load the TE branch's inputs and targets (see :class:`OpenLaneV2Dataset`).
+        pooling_tables: build each sample's pooling table in the loader (see :class:`OpenLaneV2Dataset`).
     """
 
     def __init__(self, train_frames: str | os.PathLike[str] | Mapping, val_frames: str | os.PathLike[str] | Mapping,
@@ -481,12 +493,13 @@ class OpenLaneV2DataModule(pl.LightningDataModule):
                  cameras: Sequence[str] = RING_CAMERAS, use_lidar: bool = False, representation: str = "centerline",
                  batch_size: int = 8, num_workers: int = 0, pin_memory: bool = False,
                  augment: PhotometricAugment | None = None, seed: int = 0, mask_px: int = MASK_THICKNESS_PX,
-                 band_px: float = FG_BAND_PX, traffic_elements: bool = False) -> None:
+                 band_px: float = FG_BAND_PX, traffic_elements: bool = False,
+                 pooling_tables: PoolingTableBuilder | None = None) -> None:
         super().__init__()
         self.sources = {"train": train_frames, "val": val_frames}
         self.kwargs = dict(data_root=data_root, grid=grid, preprocess=preprocess, cameras=cameras,
                            use_lidar=use_lidar, representation=representation, mask_px=mask_px, band_px=band_px,
-                           traffic_elements=traffic_elements)
+                           traffic_elements=traffic_elements, pooling_tables=pooling_tables)
         self.batch_size, self.num_workers, self.pin_memory = batch_size, num_workers, pin_memory
         self.augment, self.seed = augment, seed
         self.datasets: dict[str, OpenLaneV2Dataset] = {}

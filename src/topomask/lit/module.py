@@ -94,8 +94,8 @@ class TopoMaskModule(pl.LightningModule):
     """Trainable TopoMaskV3.
 
     Args:
-        bev_encoder: images (+ LiDAR) -> BEV pyramid; called as
-            ``bev_encoder(images, intrinsics, cam_to_ego, lidar, rigs=...)`` and returning the scales 1, 1/2, 1/4.
+        bev_encoder: images (+ LiDAR) -> BEV pyramid; called as ``bev_encoder(images, intrinsics, cam_to_ego, lidar,
+            rigs=..., tables=...)`` and returning the scales 1, 1/2, 1/4.
         decoder: the lane decoder (:class:`TopoMaskV3`).
         criterion: the set criterion.
         optim: optimiser settings.
@@ -134,7 +134,7 @@ class TopoMaskModule(pl.LightningModule):
         """Network outputs (:meth:`TopoMaskV3.forward`) for a collated batch, with ``te`` (the TE branch's
         outputs, :meth:`TeBranch.forward`, plus ``image_sizes``) when the branch is on."""
         bev = self.bev_encoder(batch["images"], batch["intrinsics"], batch["cam_to_ego"], batch.get("lidar"),
-                               rigs=batch.get("rigs"))
+                               rigs=batch.get("rigs"), tables=batch.get("pooling_tables"))
         outputs = self.decoder(list(bev))
         if self.te_branch is not None:
             if "te_images" not in batch:

@@ -10,6 +10,7 @@ from topomask.model.bev.presets import IMAGE_PREPROCESS, PRESETS, RING_CAMERAS, 
 from topomask.model.bev.rig import CameraRig, rig_from_calibration, rig_from_frame
 from topomask.model.bev.voxel_pool import (
     PoolingTable,
+    PoolingTableBuilder,
     PoolingTableCache,
     build_pooling_table,
     calibration_key,
@@ -30,6 +31,7 @@ __all__ = [
     "ImagePreprocess",
     "LidarVoxelEncoder",
     "PoolingTable",
+    "PoolingTableBuilder",
     "PoolingTableCache",
     "ResNetFPN",
     "build_encoder",

@@ -34,12 +34,21 @@ from topomask.model.bev.neck import BevNeck
 from topomask.model.bev.voxel_pool import (
     PoolBackend,
     PoolingTable,
+    PoolingTableBuilder,
     PoolingTableCache,
     build_pooling_table,
     calibration_key,
     voxel_pool,
 )
 from topomask.raster.grid import BevGrid
+
+
+def encoder_depths(grid: BevGrid, depth_min: float, depth_step: float, depth_max: float | None) -> Tensor:
+    """``(D,)`` depth-bin centres (metres) of a :class:`BevEncoder`; ``depth_max=None``: just past the grid's
+    farthest corner."""
+    if depth_max is None:
+        depth_max = covering_depth_max(grid, depth_min, depth_step)
+    return depth_bin_centres(depth_min, depth_max, depth_step)
 
 
 @dataclass
@@ -122,9 +131,7 @@ class BevEncoder(nn.Module):
         self.lift_stride = lift_stride
         self.pool_backend = pool_backend
         self.use_lidar = use_lidar
-        if depth_max is None:
-            depth_max = covering_depth_max(grid, depth_min, depth_step)
-        self.register_buffer("depths", depth_bin_centres(depth_min, depth_max, depth_step), persistent=False)
+        self.register_buffer("depths", encoder_depths(grid, depth_min, depth_step, depth_max), persistent=False)
         self.register_buffer("pixel_mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1), persistent=False)
         self.register_buffer("pixel_std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1), persistent=False)
         self.backbone = ResNetFPN(backbone, weights, fpn_channels)
@@ -145,6 +152,11 @@ class BevEncoder(nn.Module):
     @property
     def num_depth_bins(self) -> int:
         return len(self.depths)
+
+    def table_builder(self) -> PoolingTableBuilder:
+        """What a DataLoader needs to build this encoder's pooling tables on the host (``data.pooling_tables:
+        loader``)."""
+        return PoolingTableBuilder(self.depths.detach().cpu(), self.grid, self.lift_stride)
 
     def _validate(self, images: Tensor, intrinsics: Tensor, cam_to_ego: Tensor, lidar: Sequence[Tensor] | None):
         n = len(self.camera_names)
@@ -199,15 +211,18 @@ class BevEncoder(nn.Module):
         )
 
     def splat(self, depth: Tensor, context: Tensor, intrinsics: Tensor, cam_to_ego: Tensor,
-              image_hw: tuple[int, int], rigs: Sequence[str] | None = None) -> Tensor:
+              image_hw: tuple[int, int], rigs: Sequence[str] | None = None,
+              tables: Sequence[PoolingTable] | None = None) -> Tensor:
         """Pool ``depth (B, N, D, h, w)`` x ``context (B, N, C, h, w)`` into ``(B, C, Z, H_bev, W_bev)``; ``rigs``:
-        the samples' rig digests, when the loader computed them."""
+        the samples' rig digests, when the loader computed them; ``tables``: their pooling tables, when the loader
+        built them (the cache is then not used)."""
         b, h, w = depth.shape[0], depth.shape[3], depth.shape[4]
         c = context.shape[2]
         grid = self.grid
         pooled = []
         for i in range(b):
-            table = self.pooling_table(intrinsics[i], cam_to_ego[i], image_hw, (h, w), rigs[i] if rigs else None)
+            table = (tables[i] if tables is not None
+                     else self.pooling_table(intrinsics[i], cam_to_ego[i], image_hw, (h, w), rigs[i] if rigs else None))
             depth_flat = depth[i].permute(0, 2, 3, 1).reshape(-1)  # (N*h*w*D,): index m*D + d
             feat_flat = context[i].permute(0, 2, 3, 1).reshape(-1, c)  # (N*h*w, C): index m
             pooled.append(voxel_pool(depth_flat, feat_flat, table, self.pool_backend))
@@ -216,7 +231,7 @@ class BevEncoder(nn.Module):
 
     def forward_features(
         self, images: Tensor, intrinsics: Tensor, cam_to_ego: Tensor, lidar: Sequence[Tensor] | None = None,
-        rigs: Sequence[str] | None = None,
+        rigs: Sequence[str] | None = None, tables: Sequence[PoolingTable] | None = None,
     ) -> BevEncoderOutput:
         """Run the encoder and return every intermediate (see :class:`BevEncoderOutput`).
 
@@ -229,6 +244,7 @@ class BevEncoder(nn.Module):
                 (required iff ``use_lidar``).
             rigs: ``B`` rig digests (``batch["rigs"]``, computed on the host by the loader), or ``None`` to compute
                 them here (a device-to-host copy per sample on a GPU).
+            tables: ``B`` pooling tables built by the loader (:meth:`table_builder`), or ``None`` for the cache.
         """
         self._validate(images, intrinsics, cam_to_ego, lidar)
         b, n, _, height, width = images.shape
@@ -238,7 +254,7 @@ class BevEncoder(nn.Module):
         h, w = depth.shape[-2:]
         depth = depth.view(b, n, -1, h, w)
         context = context.view(b, n, -1, h, w)
-        camera_voxels = self.splat(depth, context, intrinsics, cam_to_ego, (height, width), rigs)
+        camera_voxels = self.splat(depth, context, intrinsics, cam_to_ego, (height, width), rigs, tables)
         lidar_voxels = self.lidar(lidar) if self.lidar is not None else None
         fused = camera_voxels if lidar_voxels is None else torch.cat([camera_voxels, lidar_voxels.to(camera_voxels)], 1)
         bev = self.collapse(fused.flatten(1, 2))  # (B, C * Z, H, W), channel-major
@@ -246,8 +262,8 @@ class BevEncoder(nn.Module):
 
     def forward(
         self, images: Tensor, intrinsics: Tensor, cam_to_ego: Tensor, lidar: Sequence[Tensor] | None = None,
-        rigs: Sequence[str] | None = None,
+        rigs: Sequence[str] | None = None, tables: Sequence[PoolingTable] | None = None,
     ) -> list[Tensor]:
         """BEV maps ``[(B, C_BEV, H, W), (B, C_BEV, H/2, W/2), (B, C_BEV, H/4, W/4)]``; see
         :meth:`forward_features` for the arguments."""
-        return self.forward_features(images, intrinsics, cam_to_ego, lidar, rigs).bev
+        return self.forward_features(images, intrinsics, cam_to_ego, lidar, rigs, tables).bev

@@ -30,7 +30,7 @@ import hashlib
 import warnings
 from collections import OrderedDict
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, fields, replace
 from typing import Literal
 
 import numpy as np
@@ -88,10 +88,20 @@ class PoolingTable:
         lengths = self.voxel_ptr[1:] - self.voxel_ptr[:-1]
         return lengths[lengths > 0]
 
+    def _tensors(self) -> dict[str, Tensor]:
+        return {f.name: getattr(self, f.name) for f in fields(self) if isinstance(getattr(self, f.name), Tensor)}
+
     def nbytes(self) -> int:
         """Memory held by the tables, bytes."""
-        tensors = (self.ranks_bev, self.ranks_feat, self.ranks_depth, self.voxel_ptr, self.feat_order, self.feat_ptr)
-        return sum(t.numel() * t.element_size() for t in tensors)
+        return sum(t.numel() * t.element_size() for t in self._tensors().values())
+
+    def to(self, device: torch.device | str, non_blocking: bool = False) -> PoolingTable:
+        """A copy on ``device`` (Lightning moves a batch's tables with the batch)."""
+        return replace(self, **{k: t.to(device, non_blocking=non_blocking) for k, t in self._tensors().items()})
+
+    def pin_memory(self) -> PoolingTable:
+        """A copy in pinned host memory (called by DataLoader when ``pin_memory=True``)."""
+        return replace(self, **{k: t.pin_memory() for k, t in self._tensors().items()})
 
 
 def _pointers(sorted_keys: Tensor, size: int) -> Tensor:
@@ -146,6 +156,29 @@ def build_pooling_table(
         num_pixels=n_pix,
         num_depth=d,
     )
+
+
+@dataclass(frozen=True)
+class PoolingTableBuilder:
+    """Builds a sample's :class:`PoolingTable` on the host, in a DataLoader worker, for the BEV encoder whose depth
+    bins, grid and lift stride it carries (:meth:`topomask.model.bev.BevEncoder.table_builder`).
+
+    At the paper preset a table is ~9-12 MiB and takes ~0.2 s of one core to build (7 cameras at 1024 x 736, 58
+    depth bins); about 700 rigs (one per training log) in shuffled order would thrash any device cache of a few
+    dozen, each miss a float64 build and a blocking ``nonzero`` on the GPU, while holding them all is ~8 GiB.
+    Built by the workers instead, a table travels with its batch (pinned, copied without blocking) and the
+    encoder builds none.
+    """
+
+    depths: Tensor
+    grid: BevGrid
+    lift_stride: int
+
+    def __call__(self, intrinsics: Tensor, cam_to_ego: Tensor, image_hw: tuple[int, int]) -> PoolingTable:
+        """The table of one sample: ``intrinsics (N, 3, 3)``, ``cam_to_ego (N, 4, 4)`` on the host, network-input
+        images of ``image_hw`` pixels (multiples of 32, so the lift features are ``image_hw / lift_stride``)."""
+        feature_hw = (image_hw[0] // self.lift_stride, image_hw[1] // self.lift_stride)
+        return build_pooling_table(intrinsics, cam_to_ego, tuple(image_hw), feature_hw, self.depths, self.grid)
 
 
 def rig_digest(intrinsics: Tensor, cam_to_ego: Tensor) -> str:
