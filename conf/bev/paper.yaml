@@ -30,5 +30,7 @@ lidar_channels: 16
 lidar_convs: 2
 bev_channels: 256
 collapse_kernel: 1
+frozen_stages: 1       # stem + layer1 frozen, as TopoNet (mmdet frozen_stages=1): batch 8 fits one 80 GB GPU
+norm_eval: true        # the trunk's BatchNorm in eval mode with frozen affine parameters (TopoNet's norm_eval=True)
 pool_backend: csr      # csr | index_add
 table_cache_size: 64

@@ -73,4 +73,6 @@ def test_paper_preset_hyper_parameters_and_one_step() -> None:
     assert len(outputs["aux_outputs"]) == 10
     assert torch.isfinite(losses["loss"])
     assert all(p.grad is not None for p in module.decoder.parameters())
-    assert module.bev_encoder.backbone.parameters().__next__().grad is not None
+    trunk = module.bev_encoder.backbone.body  # stem + layer1 frozen (frozen_stages=1), BatchNorm in eval mode
+    assert trunk.conv1.weight.grad is None and not trunk.bn1.training
+    assert all(p.grad is not None for p in trunk.layer2.parameters() if p.requires_grad)

@@ -109,14 +109,47 @@ class ResNetFPN(nn.Module):
         depth: ``"resnet18"``, ``"resnet34"`` or ``"resnet50"``.
         weights: ``None``, ``"imagenet"`` or a local state_dict path (see :func:`load_resnet`).
         out_channels: FPN channels (256 at paper scale).
+        frozen_stages: mmdet's ``frozen_stages``: 0 trains the whole trunk; 1 freezes the stem (``conv1``, ``bn1``)
+            and ``layer1``; ``k`` freezes up to ``layer<k>``. Frozen layers keep no activations for backward.
+        norm_eval: the trunk's BatchNorm layers stay in eval mode (running statistics frozen) with their affine
+            parameters frozen, as TopoNet trains its ResNet-50 (``norm_eval=True``, ``norm_cfg=dict(type='BN',
+            requires_grad=False)``).
     """
 
-    def __init__(self, depth: str = "resnet50", weights: str | None = None, out_channels: int = 256) -> None:
+    def __init__(self, depth: str = "resnet50", weights: str | None = None, out_channels: int = 256,
+                 frozen_stages: int = 0, norm_eval: bool = False) -> None:
         super().__init__()
+        if not 0 <= frozen_stages <= 4:
+            raise ValueError(f"frozen_stages must be in 0..4 (stem + layer1..layer4), got {frozen_stages}")
         trunk = load_resnet(depth, weights)
         self.body = IntermediateLayerGetter(trunk, return_layers={"layer2": "8", "layer3": "16", "layer4": "32"})
         self.fpn = FeaturePyramidNetwork(list(RESNETS[depth][2]), out_channels)
         self.out_channels = out_channels
+        self.frozen_stages, self.norm_eval = frozen_stages, norm_eval
+        frozen = (["conv1", "bn1"] if frozen_stages else []) + [f"layer{i}" for i in range(1, frozen_stages + 1)]
+        for name in frozen:
+            self.body[name].requires_grad_(False)
+        if norm_eval:
+            for module in self._trunk_norms():
+                module.requires_grad_(False)
+        self.train()
+
+    def _trunk_norms(self) -> list[nn.Module]:
+        return [m for m in self.body.modules() if isinstance(m, nn.modules.batchnorm._BatchNorm)]
+
+    def train(self, mode: bool = True) -> ResNetFPN:
+        """As ``nn.Module.train``, with the trunk's BatchNorm layers (``norm_eval``) and the frozen stages in eval
+        mode whatever ``mode``."""
+        super().train(mode)
+        if mode:
+            frozen = (["conv1", "bn1"] if self.frozen_stages else []) + [
+                f"layer{i}" for i in range(1, self.frozen_stages + 1)]
+            for name in frozen:
+                self.body[name].eval()
+            if self.norm_eval:
+                for module in self._trunk_norms():
+                    module.eval()
+        return self
 
     def forward(self, images: Tensor) -> dict[int, Tensor]:
         feats = self.body(images)

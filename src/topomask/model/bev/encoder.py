@@ -92,6 +92,8 @@ class BevEncoder(nn.Module):
         collapse_kernel: kernel of the Z x C -> C_BEV conv (1 or 3).
         pool_backend: ``"csr"`` or ``"index_add"`` (see :mod:`topomask.model.bev.voxel_pool`).
         table_cache_size: pooling tables kept (LRU, one per rig + image size); 0 disables the cache.
+        frozen_stages, norm_eval: the PV backbone's frozen stages and BatchNorm eval mode (:class:`ResNetFPN`;
+            ``recipe=paper``: 1 and true, as TopoNet trains its ResNet-50).
     """
 
     def __init__(
@@ -114,6 +116,8 @@ class BevEncoder(nn.Module):
         collapse_kernel: int = 1,
         pool_backend: PoolBackend = "csr",
         table_cache_size: int = 64,
+        frozen_stages: int = 0,
+        norm_eval: bool = False,
     ) -> None:
         super().__init__()
         if lift_stride not in FPN_STRIDES:
@@ -134,7 +138,7 @@ class BevEncoder(nn.Module):
         self.register_buffer("depths", encoder_depths(grid, depth_min, depth_step, depth_max), persistent=False)
         self.register_buffer("pixel_mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1), persistent=False)
         self.register_buffer("pixel_std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1), persistent=False)
-        self.backbone = ResNetFPN(backbone, weights, fpn_channels)
+        self.backbone = ResNetFPN(backbone, weights, fpn_channels, frozen_stages, norm_eval)
         self.lift = DepthContextHead(len(FPN_STRIDES) * fpn_channels, len(self.depths), camera_channels,
                                      mid_channels=fpn_channels)
         self.lidar = (

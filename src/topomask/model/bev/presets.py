@@ -50,11 +50,13 @@ TINY_GRID = grid_for_range(*R50, rows=100, cols=52, z_bins=5)
 PRESETS: dict[str, dict[str, Any]] = {
     # ImageNet-pretrained ResNet-50 (torchvision; pass weights=None offline) + FPN-256, the 1/8, 1/16 and 1/32
     # levels fused at 1/16 and lifted with 1 m depth bins from 1 m to past the grid corner (58 bins at +-50 m),
-    # 64 camera channels per voxel on the 200 x 104 x 20 grid, C_BEV = 256.
+    # 64 camera channels per voxel on the 200 x 104 x 20 grid, C_BEV = 256. Stem + layer1 frozen and BatchNorm in
+    # eval mode, as TopoNet trains its ResNet-50 (frozen_stages=1, norm_eval=True): batch 8 then fits one 80 GB GPU
+    # (benchmarks/gpu_memory_model.py, docs/model.md "GPU memory").
     "paper": dict(
         grid=grid_for_range(*R50), backbone="resnet50", weights="imagenet", fpn_channels=256, lift_stride=16,
         depth_min=1.0, depth_step=1.0, depth_max=None, camera_channels=64, lidar_vfe_channels=16, lidar_channels=16,
-        lidar_convs=2, bev_channels=256, collapse_kernel=1,
+        lidar_convs=2, bev_channels=256, collapse_kernel=1, frozen_stages=1, norm_eval=True,
     ),
     # Random-init ResNet-18 + FPN-64, the three levels fused and lifted at 1/8 (the synthetic 128 x 96 inputs
     # give 16 x 12 lift maps), 1 m depth bins (58 at +-50 m; 2 m bins leave 56 % of the cells without a single
