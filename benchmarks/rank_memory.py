@@ -19,7 +19,7 @@ process tree and of ``/dev/shm`` every 50 ms. It prints the peaks, the node requ
 
 Example::
 
-    python benchmarks/rank_memory.py --work /tmp/rank_memory --workers 8 --batches 32
+    python benchmarks/rank_memory.py --work .cache/rank_memory --workers 8 --batches 32
 """
 
 from __future__ import annotations

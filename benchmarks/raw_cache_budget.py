@@ -19,7 +19,7 @@ is the process's high-water mark (``ru_maxrss``), so the baseline runs in a chil
 
 Example::
 
-    python benchmarks/raw_cache_budget.py --work /tmp/raw_budget --frames 10000
+    python benchmarks/raw_cache_budget.py --work .cache/raw_cache_budget --frames 10000
 """
 
 from __future__ import annotations

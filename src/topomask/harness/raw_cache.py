@@ -269,9 +269,9 @@ class RawCache(Mapping):
                                         "recompute it")
                 fh.seek(int.from_bytes(end[:_OFFSET_BYTES], "little"))
                 footer = pickle.load(fh)
+        except RawCacheError:
+            raise
         except (pickle.UnpicklingError, EOFError, ValueError, TypeError) as err:
-            if isinstance(err, RawCacheError):
-                raise
             raise RawCacheError(f"{self.path}: corrupt raw-output cache footer ({err}); delete it to recompute "
                                 "it") from err
         self._offsets: dict[Hashable, int] = dict(zip(footer["keys"], footer["offsets"], strict=True))

@@ -365,7 +365,7 @@ def score(
     decoded: tuple[str, Any] | None = None  # one output type's predictions at a time (10k frames: ~1 GB each)
     for output_type, mode in tqdm(jobs, desc="evaluate", unit="score", leave=False):
         if decoded is None or decoded[0] != output_type:
-            decoded = None
+            decoded = None  # the previous type's predictions go before the next are made
             decoded = (output_type, decode(raw, output_type=output_type, decode=decode_cfg, cfg=cfg))
         result = evaluator(gt, decoded[1], topology=mode)
         metrics.setdefault(output_type, {})[mode] = _scalars(result)

@@ -435,23 +435,24 @@ class OpenLaneV2Dataset(Dataset):
 
 def collate(samples: list[dict[str, Any]]) -> dict[str, Any]:
     """Batch samples: ``keys`` (list), ``images (B, N, 3, H, W)``, ``intrinsics (B, N, 3, 3)``,
-    ``cam_to_ego (B, N, 4, 4)``, ``rigs`` (list of the samples' rig digests for the BEV encoder's pooling-table
-    cache, computed here on the host: :func:`topomask.model.bev.voxel_pool.rig_digest`), ``lidar`` (list of
-    ``(P_b, 4)`` or ``None``), ``targets`` (list of LaneTargets; ``None`` for a frame without annotation, e.g. the
-    public test split, which only the predict loader reads); with traffic elements also ``te_images (B, 3, H',
-    W')``, ``te_sizes (B, 2)`` and ``te_targets`` (list of TeTargets or ``None``); with loader-built pooling tables
-    ``pooling_tables`` (list of :class:`~topomask.model.bev.PoolingTable`)."""
+    ``cam_to_ego (B, N, 4, 4)``, ``lidar`` (list of ``(P_b, 4)`` or ``None``), ``targets`` (list of LaneTargets;
+    ``None`` for a frame without annotation, e.g. the public test split, which only the predict loader reads); with
+    traffic elements also ``te_images (B, 3, H', W')``, ``te_sizes (B, 2)`` and ``te_targets`` (list of TeTargets or
+    ``None``); with loader-built pooling tables ``pooling_tables`` (list of :class:`~topomask.model.bev.PoolingTable`),
+    otherwise ``rigs`` (the samples' rig digests for the BEV encoder's pooling-table cache, computed here on the
+    host: :func:`topomask.model.bev.voxel_pool.rig_digest`)."""
     batch = {
         "keys": [s["key"] for s in samples],
         "images": torch.stack([s["images"] for s in samples]),
         "intrinsics": torch.stack([s["intrinsics"] for s in samples]),
         "cam_to_ego": torch.stack([s["cam_to_ego"] for s in samples]),
-        "rigs": [rig_digest(s["intrinsics"], s["cam_to_ego"]) for s in samples],
         "lidar": [s["lidar"] for s in samples] if "lidar" in samples[0] else None,
         "targets": [s["targets"] for s in samples],
     }
     if "pooling_table" in samples[0]:
         batch["pooling_tables"] = [s["pooling_table"] for s in samples]
+    else:  # the encoder's cache looks the tables up by these
+        batch["rigs"] = [rig_digest(s["intrinsics"], s["cam_to_ego"]) for s in samples]
     if "te_image" in samples[0]:
         batch.update(te_images=torch.stack([s["te_image"] for s in samples]),
                      te_sizes=torch.stack([s["te_size"] for s in samples]),

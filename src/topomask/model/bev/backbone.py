@@ -126,13 +126,18 @@ class ResNetFPN(nn.Module):
         self.fpn = FeaturePyramidNetwork(list(RESNETS[depth][2]), out_channels)
         self.out_channels = out_channels
         self.frozen_stages, self.norm_eval = frozen_stages, norm_eval
-        frozen = (["conv1", "bn1"] if frozen_stages else []) + [f"layer{i}" for i in range(1, frozen_stages + 1)]
-        for name in frozen:
-            self.body[name].requires_grad_(False)
+        for module in self._frozen_modules():
+            module.requires_grad_(False)
         if norm_eval:
             for module in self._trunk_norms():
                 module.requires_grad_(False)
         self.train()
+
+    def _frozen_modules(self) -> list[nn.Module]:
+        """The stem and ``layer1..layer<frozen_stages>`` (none at 0)."""
+        names = (["conv1", "bn1"] if self.frozen_stages else []) + [
+            f"layer{i}" for i in range(1, self.frozen_stages + 1)]
+        return [self.body[name] for name in names]
 
     def _trunk_norms(self) -> list[nn.Module]:
         return [m for m in self.body.modules() if isinstance(m, nn.modules.batchnorm._BatchNorm)]
@@ -142,10 +147,8 @@ class ResNetFPN(nn.Module):
         mode whatever ``mode``."""
         super().train(mode)
         if mode:
-            frozen = (["conv1", "bn1"] if self.frozen_stages else []) + [
-                f"layer{i}" for i in range(1, self.frozen_stages + 1)]
-            for name in frozen:
-                self.body[name].eval()
+            for module in self._frozen_modules():
+                module.eval()
             if self.norm_eval:
                 for module in self._trunk_norms():
                     module.eval()
