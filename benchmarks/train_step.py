@@ -44,6 +44,7 @@ from omegaconf import OmegaConf
 from topomask.harness.resolvers import CONF_DIR
 from topomask.lit.factory import module_from_config
 from topomask.lit.optim import build_optimizer
+from topomask.model.bev.image_transform import to_unit_float
 from topomask.model.bev.presets import PRESETS, RING_CAMERAS
 from topomask.model.decoder import stack_predictions
 from topomask.model.targets import LaneTargets
@@ -246,7 +247,8 @@ def staged_step(module, batch, optimizer, autocast, times: dict[str, float]) -> 
     with autocast():
         timed("input checks", lambda: enc._validate(images, intrinsics, cam_to_ego, batch.get("lidar")))
         pv = timed("backbone (ResNet-18 + FPN)",
-                   lambda: _lift_input(enc, enc.backbone((images.flatten(0, 1) - enc.pixel_mean) / enc.pixel_std)))
+                   lambda: _lift_input(enc, enc.backbone((to_unit_float(images.flatten(0, 1)) - enc.pixel_mean)
+                                                          / enc.pixel_std)))
         pv_in = _cut(pv)
         stages.append(("backbone (ResNet-18 + FPN)", pv, pv_in))
 

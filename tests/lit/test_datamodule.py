@@ -17,11 +17,10 @@ from topomask.lit.datamodule import (
     FrameFileError,
     OpenLaneV2DataModule,
     OpenLaneV2Dataset,
-    PhotometricAugment,
-    augment_from_name,
-    augment_rng,
+    collate,
     per_process_batch,
 )
+from topomask.lit.photometric import PhotometricAugment, augment_batch
 from topomask.model.bev import IMAGE_PREPROCESS
 from topomask.model.bev.presets import RING_CAMERAS, TINY_GRID
 
@@ -36,8 +35,8 @@ def test_batches_hold_seven_images_lidar_and_targets(tmp_path) -> None:
     dm.setup("fit")
     batch = next(iter(dm.train_dataloader()))
     assert batch["images"].shape == (2, 7, 3, 96, 128)
-    assert batch["images"].dtype == torch.float32
-    assert 0 <= float(batch["images"].min()) < float(batch["images"].max()) <= 1
+    assert batch["images"].dtype == torch.uint8 and "augment_draws" not in batch
+    assert 0 <= int(batch["images"].min()) < int(batch["images"].max()) <= 255
     assert batch["intrinsics"].shape == (2, 7, 3, 3) and batch["cam_to_ego"].shape == (2, 7, 4, 4)
     assert len(batch["lidar"]) == 2 and batch["lidar"][0].shape == (400, 4)
     targets = batch["targets"][0]
@@ -57,17 +56,6 @@ def test_shuffle_order_is_seeded(tmp_path) -> None:
     assert order(3) == order(3)
     assert sorted(order(3)) == sorted(frames)
     assert any(order(s) != order(3) for s in (4, 5, 6))
-
-
-def test_augmentation_only_on_training_images(tmp_path) -> None:
-    frames = write_frames(tmp_path, 1, lidar=False)
-    dm = datamodule(tmp_path, frames, batch_size=1, augment=PhotometricAugment())
-    dm.setup("fit")
-    train = dm.datasets["train"][0]["images"]
-    val = dm.datasets["val"][0]["images"]
-    plain = OpenLaneV2Dataset(frames, tmp_path, TINY_GRID, IMAGE_PREPROCESS["tiny"])[0]["images"]
-    assert torch.equal(val, plain)
-    assert not torch.equal(train, plain)
 
 
 def test_missing_files_fail_at_setup_naming_frame_and_sensor(tmp_path) -> None:
@@ -94,13 +82,37 @@ def test_cameras_follow_encoder_order(tmp_path) -> None:
     torch.testing.assert_close(ds[0]["cam_to_ego"], fwd[0]["cam_to_ego"].flip(0))
 
 
+def test_setup_lists_each_folder_once_instead_of_a_stat_per_file(tmp_path, monkeypatch) -> None:
+    """~190k files a rank on Subset A: one folder listing per segment's camera (and LiDAR) folder, no stat per
+    file; a file that goes missing after setup fails on load, naming the frame and the path."""
+    import os
+    from pathlib import Path
+
+    frames = write_frames(tmp_path, 4)
+    files = {tmp_path / s[c]["image_path"] for s in (f["sensor"] for f in frames.values()) for c in s}
+    files |= {tmp_path / f["lidar_path"] for f in frames.values()}
+    folders = {f.parent for f in files}
+    listed, stats = [], []
+    real_scandir, real_is_file = os.scandir, Path.is_file
+    monkeypatch.setattr(os, "scandir", lambda path: listed.append(Path(path)) or real_scandir(path))
+    monkeypatch.setattr(Path, "is_file", lambda self: stats.append(self) or real_is_file(self))
+    dataset = OpenLaneV2Dataset(frames, tmp_path, TINY_GRID, IMAGE_PREPROCESS["tiny"], use_lidar=True)
+    assert sorted(listed) == sorted(folders) and len(folders) < len(files) and not stats
+    key = dataset.keys[2]
+    path = tmp_path / frames[key]["sensor"]["ring_rear_left"]["image_path"]
+    path.unlink()
+    with pytest.raises(FrameFileError, match=r"ring_rear_left.*does not exist or cannot be decoded") as err:
+        dataset[2]
+    assert str(key) in str(err.value) and str(path) in str(err.value)
+
+
 def _epochs(dm: OpenLaneV2DataModule, epochs: int) -> list[dict]:
     """``{key: images}`` of every training sample, per epoch, as Lightning drives the sampler."""
     loader = dm.train_dataloader()
     seen = []
     for epoch in range(epochs):
         loader.sampler.set_epoch(epoch)
-        seen.append({b["keys"][0]: b["images"][0] for b in loader})
+        seen.append({b["keys"][0]: augment_batch(b)["images"][0] for b in loader})
     return seen
 
 
@@ -119,7 +131,7 @@ def test_augmentation_is_seeded_by_epoch_and_sample_not_by_workers_or_history(tm
     resumed = datamodule(tmp_path, frames, batch_size=1, seed=7, augment=PhotometricAugment())
     loader = resumed.train_dataloader()
     loader.sampler.set_epoch(1)  # a fresh process resuming at epoch 1
-    again = {b["keys"][0]: b["images"][0] for b in loader}
+    again = {b["keys"][0]: augment_batch(b)["images"][0] for b in loader}
     assert all(torch.equal(again[k], serial[1][k]) for k in frames)
 
 
@@ -139,43 +151,6 @@ def test_shuffle_order_depends_on_seed_and_epoch_only(tmp_path) -> None:
     fresh = datamodule(tmp_path, frames, batch_size=1, seed=3).train_dataloader()
     fresh.sampler.set_epoch(1)
     assert [b["keys"][0] for b in fresh] == first[1]
-
-
-def test_distortion_leaves_padding_and_stays_within_the_peer_ranges(tmp_path) -> None:
-    frames = write_frames(tmp_path, 1, lidar=False)
-    plain = OpenLaneV2Dataset(frames, tmp_path, TINY_GRID, IMAGE_PREPROCESS["tiny"])[0]["images"]
-    front = RING_CAMERAS.index("ring_front_center")
-    width, height = IMAGE_PREPROCESS["tiny"].content_size("ring_front_center", 97, 128)
-    assert width < plain.shape[-1]  # the portrait front camera is padded on the right
-    brightness_only = PhotometricAugment(contrast_range=(1.0, 1.0), saturation_range=(1.0, 1.0), hue_deg=0.0)
-    # pixels that stay >= 0 under any shift (like the peers, negative values are not clipped before HSV)
-    bright = plain[front, :, :height, :width].min(0).values > 32 / 255
-    shifts = []
-    for index in range(20):
-        windows = [(height, width) if c == front else plain.shape[-2:] for c in range(len(RING_CAMERAS))]
-        out = brightness_only(plain, windows, augment_rng(0, 0, index))
-        assert torch.equal(out[front, :, :, width:], plain[front, :, :, width:])
-        before = plain[front, :, :height, :width]
-        delta = (out[front, :, :height, :width].sort(0).values - before.sort(0).values)[:, bright]
-        torch.testing.assert_close(delta, torch.full_like(delta, float(delta.mean())), atol=1e-5, rtol=0)
-        shifts.append(float(delta.mean()))
-    assert max(abs(s) for s in shifts) <= 32 / 255 + 1e-6
-    assert sum(s == 0 for s in shifts) < len(shifts) and any(abs(s) < 1e-7 for s in shifts)  # p = 1/2
-
-
-def test_identity_ranges_only_permute_channels(tmp_path) -> None:
-    frames = write_frames(tmp_path, 1, lidar=False)
-    plain = OpenLaneV2Dataset(frames, tmp_path, TINY_GRID, IMAGE_PREPROCESS["tiny"])[0]["images"]
-    windows = [tuple(plain.shape[-2:])] * len(RING_CAMERAS)
-    identity = PhotometricAugment(brightness_delta=0.0, contrast_range=(1.0, 1.0), saturation_range=(1.0, 1.0),
-                                  hue_deg=0.0)
-    out = identity(plain, windows, augment_rng(0, 0, 0))
-    torch.testing.assert_close(out.sort(1).values, plain.sort(1).values, atol=1e-5, rtol=0)
-    with pytest.raises(ValueError, match="contrast_range"):
-        PhotometricAugment(contrast_range=(1.5, 0.5))
-    with pytest.raises(ValueError, match=r"data\.augment must be one of"):
-        augment_from_name("colour")
-    assert augment_from_name("none") is None and augment_from_name("photometric") == PhotometricAugment()
 
 
 def test_each_process_loads_its_share_of_the_global_batch(tmp_path) -> None:
@@ -210,12 +185,14 @@ def test_the_stack_datamodule_augments_training_images_by_default(tmp_path) -> N
     dm = stack.datamodule(cfg)
     dm.setup("fit")
     assert dm.batch_size == 8 and dm.augment == PhotometricAugment()
-    train, val = dm.datasets["train"][0]["images"], dm.datasets["val"][0]["images"]
-    assert not torch.equal(train, val)
+    train = dm.on_after_batch_transfer(collate([dm.datasets["train"][0]]), 0)["images"]
+    val = dm.on_after_batch_transfer(collate([dm.datasets["val"][0]]), 0)["images"]
+    assert train.dtype == torch.float32 and val.dtype == torch.uint8
+    assert not torch.equal(train, val.float() / 255)
     off = stack.datamodule(_stack_cfg("data=openlane_v2", f"data.root={tmp_path}", "data.image_preprocess=tiny",
                                       "data.augment=none"))
     off.setup("fit")
-    assert off.augment is None and torch.equal(off.datasets["train"][0]["images"], val)
+    assert off.augment is None and torch.equal(off.datasets["train"][0]["images"], val[0])
 
 
 def test_real_data_batches_carry_the_encoders_pooling_tables(tmp_path) -> None:

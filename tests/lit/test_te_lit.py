@@ -140,7 +140,8 @@ def test_unknown_te_size_is_refused() -> None:
 
 
 def test_augmented_te_image_gets_the_lane_front_image_distortion_and_leaves_lane_samples_alone(tmp_path) -> None:
-    from topomask.lit.datamodule import OpenLaneV2Dataset, PhotometricAugment
+    from topomask.lit.datamodule import OpenLaneV2Dataset, collate
+    from topomask.lit.photometric import PhotometricAugment, augment_batch
     from topomask.model.bev.presets import TINY_GRID
 
     frames = frames_with_traffic_elements(tmp_path)
@@ -150,15 +151,16 @@ def test_augmented_te_image_gets_the_lane_front_image_distortion_and_leaves_lane
     off = OpenLaneV2Dataset(frames, tmp_path, TINY_GRID, pre, **kwargs)
     plain = OpenLaneV2Dataset(frames, tmp_path, TINY_GRID, pre, traffic_elements=True)
     for item in ((0, 0), (1, 1), (4, 0)):
-        a, b = on[item], off[item]
+        a, b = augment_batch(collate([on[item]])), augment_batch(collate([off[item]]))
         assert torch.equal(a["images"], b["images"])  # the lane images' augmentation draws are untouched
         width, height = pre.content_size(pre.front_camera, 97, 128)
         crop = pre.crop_top(pre.front_camera)
+        te, lane_front = a["te_images"][0], a["images"][0, 0]
         # the tiny front image is not resized: the lane input's window is rows crop.. of the TE input
-        torch.testing.assert_close(a["te_image"][:, crop:crop + height, :width], a["images"][0, :, :height, :width],
+        torch.testing.assert_close(te[:, crop:crop + height, :width], lane_front[:, :height, :width],
                                    rtol=0, atol=1e-6)
-        assert not torch.equal(a["te_image"], plain[item]["te_image"])
-        assert float(a["te_image"][:, :, 97:].abs().max()) == 0.0  # padding stays zero
+        assert te.dtype == torch.float32 and not torch.equal(te, plain[item]["te_image"].float() / 255)
+        assert float(te[:, :, 97:].abs().max()) == 0.0  # padding stays zero
 
 
 def test_default_composed_config_builds_the_lane_only_module_and_te_on_adds_the_branch() -> None:

@@ -302,7 +302,8 @@ def datamodule(cfg: DictConfig, predict: tuple[Mapping[Any, Any], str] | None = 
     ``predict=(frames, data root)`` its validation / predict loaders read those frames instead (``task=predict``;
     the training part is never loaded)."""
     from topomask.harness.batch import training_processes
-    from topomask.lit.datamodule import OpenLaneV2DataModule, augment_from_name, per_process_batch
+    from topomask.lit.datamodule import OpenLaneV2DataModule, per_process_batch
+    from topomask.lit.photometric import augment_from_name
     from topomask.model.bev import IMAGE_PREPROCESS
     from topomask.raster.targets import FG_BAND_PX, MASK_THICKNESS_PX
 

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable, Hashable, Iterator, Mapping, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +25,7 @@ from torch.utils.data import DataLoader, Dataset, DistributedSampler
 
 from topomask.av2 import read_lidar_sweep
 from topomask.gt.formats import read_collection
+from topomask.lit.photometric import PhotometricAugment, augment_batch, augment_rng
 from topomask.model.bev import ImagePreprocess, PoolingTableBuilder, rig_digest
 from topomask.model.bev.presets import RING_CAMERAS
 from topomask.model.targets import LaneTargets
@@ -34,102 +34,6 @@ from topomask.raster import BevGrid, build_targets
 from topomask.raster.targets import FG_BAND_PX, MASK_THICKNESS_PX
 
 LINE_KEYS = {"centerline": "lane_centerline", "lane_divider": "lane_divider"}
-
-
-AUGMENTS = ("photometric", "none")
-
-
-@dataclass(frozen=True)
-class PhotometricAugment:
-    """TopoNet's / TopoMLP's ``PhotoMetricDistortionMultiViewImage`` (from BEVFormer, mmdet's PhotoMetricDistortion)
-    with its default parameters, on images scaled to ``[0, 1]`` instead of ``[0, 255]``.
-
-    The paper is silent on augmentation; both peers' OpenLane-V2 Subset-A train pipelines apply this distortion
-    (and no geometric augmentation), so the camera geometry and the BEV targets stay exact. Per camera, in the
-    peers' order, each step with probability 1/2: brightness ``+U(-delta, delta)``; contrast ``*U(contrast_range)``
-    either first or last (a coin picks which); saturation ``*U(saturation_range)`` and hue ``+U(-hue_deg, hue_deg)``
-    in HSV (hue in degrees, wrapped to [0, 360)); a random channel permutation. Like the peers, values are not
-    clipped (they are normalised next). The peers distort before resizing and padding; here the distortion acts on
-    the pre-processed content window only (every step is per pixel), so the zero padding stays zero.
-
-    Every random number comes from the ``rng`` passed in (seeded per sample, see :func:`augment_rng`), never from
-    global state, so a batch is the same for any ``num_workers`` and after a resume.
-
-    Attributes:
-        brightness_delta: brightness shift bound, in ``[0, 1]`` image units (the peers' 32 of 255).
-        contrast_range, saturation_range: ``(low, high)`` multiplier ranges.
-        hue_deg: hue shift bound in degrees.
-    """
-
-    brightness_delta: float = 32.0 / 255.0
-    contrast_range: tuple[float, float] = (0.5, 1.5)
-    saturation_range: tuple[float, float] = (0.5, 1.5)
-    hue_deg: float = 18.0
-
-    def __post_init__(self) -> None:
-        for name in ("contrast_range", "saturation_range"):
-            low, high = getattr(self, name)
-            if not 0 <= low <= high:
-                raise ValueError(f"PhotometricAugment.{name} must be (low, high) with 0 <= low <= high, "
-                                 f"got {(low, high)}")
-        if self.brightness_delta < 0 or self.hue_deg < 0:
-            raise ValueError(f"PhotometricAugment: brightness_delta and hue_deg must be >= 0, "
-                             f"got {self.brightness_delta}, {self.hue_deg}")
-
-    def distort(self, image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        """Distort one ``(H, W, 3)`` float32 RGB image (``[0, 1]`` scale); returns a new array."""
-        img = image.astype(np.float32, copy=True)
-        if rng.integers(2):
-            img += np.float32(rng.uniform(-self.brightness_delta, self.brightness_delta))
-        contrast_first = bool(rng.integers(2))
-        if contrast_first and rng.integers(2):
-            img *= np.float32(rng.uniform(*self.contrast_range))
-        hsv = cv2.cvtColor(img, cv2.COLOR_RGB2HSV)
-        if rng.integers(2):
-            hsv[..., 1] *= np.float32(rng.uniform(*self.saturation_range))
-        if rng.integers(2):
-            hsv[..., 0] = np.mod(hsv[..., 0] + np.float32(rng.uniform(-self.hue_deg, self.hue_deg)), 360.0)
-        img = cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)
-        if not contrast_first and rng.integers(2):
-            img *= np.float32(rng.uniform(*self.contrast_range))
-        if rng.integers(2):
-            img = img[..., rng.permutation(3)]
-        return np.ascontiguousarray(img)
-
-    def replay(self, image: np.ndarray, camera: int, rng: np.random.Generator) -> np.ndarray:
-        """``image`` distorted as camera ``camera`` (0-based, encoder order) of :meth:`__call__` with a generator
-        in ``rng``'s state: the draws of the cameras before it are replayed first (they do not depend on the
-        pixels), so the TE branch's front image gets the same distortion as the lane branch's front image."""
-        dummy = np.zeros((1, 1, 3), dtype=np.float32)
-        for _ in range(camera):
-            self.distort(dummy, rng)
-        return self.distort(image, rng)
-
-    def __call__(self, images: torch.Tensor, windows: Sequence[tuple[int, int]],
-                 rng: np.random.Generator) -> torch.Tensor:
-        """Distort ``images (N, 3, H, W)`` camera by camera, each inside its ``(height, width)`` content window
-        (pixels from the top-left corner; the rest is padding and stays as it is)."""
-        if len(windows) != len(images):
-            raise ValueError(f"PhotometricAugment: {len(images)} images but {len(windows)} content windows")
-        out = images.clone()
-        for cam, (height, width) in enumerate(windows):
-            content = images[cam, :, :height, :width].permute(1, 2, 0).numpy()
-            out[cam, :, :height, :width] = torch.from_numpy(self.distort(content, rng)).permute(2, 0, 1)
-        return out
-
-
-def augment_from_name(name: str) -> PhotometricAugment | None:
-    """The training augmentation ``data.augment`` names: ``photometric`` (the peers') or ``none``."""
-    if name not in AUGMENTS:
-        raise ValueError(f"data.augment must be one of {list(AUGMENTS)}, got {name!r}")
-    return PhotometricAugment() if name == "photometric" else None
-
-
-def augment_rng(seed: int, epoch: int, index: int) -> np.random.Generator:
-    """The generator of sample ``index``'s augmentation in ``epoch`` of a run seeded ``seed`` (all >= 0)."""
-    if min(seed, epoch, index) < 0:
-        raise ValueError(f"augment_rng: seed, epoch and index must be >= 0, got {seed}, {epoch}, {index}")
-    return np.random.default_rng([seed, epoch, index])
 
 
 class EpochShuffleSampler(DistributedSampler):
@@ -326,14 +230,19 @@ class OpenLaneV2Dataset(Dataset):
             raise ValueError(f"traffic_elements=True needs the front camera {preprocess.front_camera!r} among the "
                              f"cameras {list(self.cameras)} and representation='centerline' (lane-TE topology is "
                              f"defined on centerlines), got representation={representation!r}")
+        self._listings: dict[Path, frozenset[str]] = {}
         if check_files:
             for key in self.keys:
-                self._paths(key)
+                self._paths(key, check=True)
+        self._listings = {}
 
     def __len__(self) -> int:
         return len(self.keys)
 
-    def _paths(self, key: Hashable) -> tuple[dict[str, Path], Path | None]:
+    def _paths(self, key: Hashable, check: bool = False) -> tuple[dict[str, Path], Path | None]:
+        """Frame ``key``'s image paths (by camera) and LiDAR sweep path (``None`` without LiDAR); ``check``: each
+        must be listed in its folder (:meth:`_listed`), else :class:`FrameFileError` names the frame, the sensor
+        and the path."""
         frame = self.frames[key]
         sensors = frame.get("sensor") or {}
         images = {}
@@ -342,7 +251,7 @@ class OpenLaneV2Dataset(Dataset):
             if rel is None:
                 raise FrameFileError(f"frame {key}: camera {cam!r} has no image_path in frame['sensor']")
             path = self.data_root / rel
-            if not path.is_file():
+            if check and not self._listed(path):
                 raise FrameFileError(f"frame {key}: camera {cam!r} image {path} does not exist")
             images[cam] = path
         lidar = None
@@ -351,9 +260,22 @@ class OpenLaneV2Dataset(Dataset):
             if rel is None:
                 raise FrameFileError(f"frame {key}: sensor=camera_lidar but the frame has no lidar_path")
             lidar = self.data_root / rel
-            if not lidar.is_file():
+            if check and not self._listed(lidar):
                 raise FrameFileError(f"frame {key}: LiDAR sweep {lidar} does not exist")
         return images, lidar
+
+    def _listed(self, path: Path) -> bool:
+        """Whether ``path`` is a file of its folder, from one listing per folder (a segment's camera or LiDAR
+        folder): setting up Subset A's ~190k files per rank costs a few thousand folder reads, not a ``stat`` per
+        file (which a cluster file system serves one round trip at a time)."""
+        folder = path.parent
+        if folder not in self._listings:
+            try:
+                with os.scandir(folder) as entries:
+                    self._listings[folder] = frozenset(e.name for e in entries if e.is_file())
+            except (FileNotFoundError, NotADirectoryError):
+                self._listings[folder] = frozenset()
+        return path.name in self._listings[folder]
 
     def targets(self, key: Hashable) -> LaneTargets:
         """Raster targets of frame ``key`` on the grid."""
@@ -370,22 +292,16 @@ class OpenLaneV2Dataset(Dataset):
             topology = np.zeros((n, n), dtype=np.float32)
         return LaneTargets.from_frame_targets(build_targets(polylines, self.grid, self.mask_px, self.band_px), topology)
 
-    def _augment_te(self, image: torch.Tensor, size: tuple[int, int], epoch: int, index: int) -> torch.Tensor:
-        """The TE front image with the sample's photometric distortion of the front camera (a generator of its
-        own, seeded as the lane images' one, so the lane images' draws are untouched)."""
-        if self.augment is None or self.te_transform is None:
-            raise RuntimeError("_augment_te needs both the augmentation and the TE transform")
-        width, height = self.te_transform.resized_size(*size)
-        out = image.clone()
-        content = image[:, :height, :width].permute(1, 2, 0).numpy()
-        camera = self.cameras.index(self.preprocess.front_camera)
-        distorted = self.augment.replay(content, camera, augment_rng(self.augment_seed, epoch, index))
-        out[:, :height, :width] = torch.from_numpy(distorted).permute(2, 0, 1)
-        return out
-
     def __getitem__(self, item: int | tuple[int, int]) -> dict[str, Any]:
         """Sample ``item``: an index, or ``(epoch, index)`` from :class:`EpochShuffleSampler` (the epoch seeds
-        the augmentation; a bare index is epoch 0)."""
+        the augmentation; a bare index is epoch 0).
+
+        Images stay ``uint8`` (a quarter of float32's bytes through the loader's shared memory and the copy to the
+        device). With ``augment`` the sample carries its draws instead of distorted images: ``augment_draws``
+        ``(N, 8)`` (:meth:`PhotometricAugment.draws`, one row per camera) and ``image_windows`` (each camera's
+        ``(height, width)`` content window), with traffic elements also ``te_augment_draw`` (the front camera's
+        row: the TE image gets the lane branch's front-image distortion) and ``te_window``;
+        :func:`~topomask.lit.photometric.augment_batch` applies them on the batch's device."""
         epoch, index = item if isinstance(item, tuple) else (0, item)
         key = self.keys[index]
         frame = self.frames[key]
@@ -394,23 +310,23 @@ class OpenLaneV2Dataset(Dataset):
         for cam in self.cameras:
             bgr = cv2.imread(str(image_paths[cam]), cv2.IMREAD_COLOR)
             if bgr is None:
-                raise FrameFileError(f"frame {key}: camera {cam!r} image {image_paths[cam]} cannot be decoded")
+                raise FrameFileError(f"frame {key}: camera {cam!r} image {image_paths[cam]} does not exist or "
+                                     f"cannot be decoded")
             entry = frame["sensor"][cam]
-            image, K = self.preprocess(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), np.asarray(entry["intrinsic"]["K"]), cam)
+            rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+            image, K = self.preprocess(rgb, np.asarray(entry["intrinsic"]["K"]), cam)
             cam_to_ego = np.eye(4)
             cam_to_ego[:3, :3] = np.asarray(entry["extrinsic"]["rotation"], dtype=np.float64)
             cam_to_ego[:3, 3] = np.asarray(entry["extrinsic"]["translation"], dtype=np.float64).reshape(3)
             width, height = self.preprocess.content_size(cam, bgr.shape[1], bgr.shape[0])
             if self.te_transform is not None and cam == self.preprocess.front_camera:
-                te_image = self.te_transform(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
+                te_image = self.te_transform(rgb)
                 te_size = (bgr.shape[1], bgr.shape[0])
             windows.append((height, width))
             images.append(image)
             intrinsics.append(K)
             extrinsics.append(cam_to_ego)
         stacked = torch.stack(images)
-        if self.augment is not None:
-            stacked = self.augment(stacked, windows, augment_rng(self.augment_seed, epoch, index))
         sample = {
             "key": key,
             "images": stacked,
@@ -418,15 +334,21 @@ class OpenLaneV2Dataset(Dataset):
             "cam_to_ego": torch.as_tensor(np.stack(extrinsics), dtype=torch.float32),
             "targets": self.targets(key) if "annotation" in frame else None,
         }
+        if self.augment is not None:
+            draws = torch.from_numpy(self.augment.draws(len(self.cameras),
+                                                        augment_rng(self.augment_seed, epoch, index)))
+            sample["augment_draws"], sample["image_windows"] = draws, tuple(windows)
         if self.pooling_tables is not None:
             sample["pooling_table"] = self.pooling_tables(sample["intrinsics"], sample["cam_to_ego"],
                                                           tuple(stacked.shape[-2:]))
         if lidar_path is not None:
             sample["lidar"] = torch.from_numpy(read_lidar_sweep(lidar_path))
         if self.te_transform is not None:
-            if self.augment is not None:
-                te_image = self._augment_te(te_image, te_size, epoch, index)
             sample["te_image"], sample["te_size"] = te_image, torch.tensor(te_size, dtype=torch.int64)
+            if self.augment is not None:
+                width, height = self.te_transform.resized_size(*te_size)
+                sample["te_augment_draw"] = sample["augment_draws"][self.cameras.index(self.preprocess.front_camera)]
+                sample["te_window"] = (height, width)
             lanes = sample["targets"]
             sample["te_targets"] = None if lanes is None else TeTargets.from_annotation(
                 frame["annotation"], len(lanes), te_size[0], te_size[1], str(key))
@@ -434,13 +356,15 @@ class OpenLaneV2Dataset(Dataset):
 
 
 def collate(samples: list[dict[str, Any]]) -> dict[str, Any]:
-    """Batch samples: ``keys`` (list), ``images (B, N, 3, H, W)``, ``intrinsics (B, N, 3, 3)``,
+    """Batch samples: ``keys`` (list), ``images (B, N, 3, H, W)`` uint8, ``intrinsics (B, N, 3, 3)``,
     ``cam_to_ego (B, N, 4, 4)``, ``lidar`` (list of ``(P_b, 4)`` or ``None``), ``targets`` (list of LaneTargets;
     ``None`` for a frame without annotation, e.g. the public test split, which only the predict loader reads); with
-    traffic elements also ``te_images (B, 3, H', W')``, ``te_sizes (B, 2)`` and ``te_targets`` (list of TeTargets or
-    ``None``); with loader-built pooling tables ``pooling_tables`` (list of :class:`~topomask.model.bev.PoolingTable`),
-    otherwise ``rigs`` (the samples' rig digests for the BEV encoder's pooling-table cache, computed here on the
-    host: :func:`topomask.model.bev.voxel_pool.rig_digest`)."""
+    traffic elements also ``te_images (B, 3, H', W')`` uint8, ``te_sizes (B, 2)`` and ``te_targets`` (list of
+    TeTargets or ``None``); with loader-built pooling tables ``pooling_tables`` (list of
+    :class:`~topomask.model.bev.PoolingTable`), otherwise ``rigs`` (the samples' rig digests for the BEV encoder's
+    pooling-table cache, computed here on the host: :func:`topomask.model.bev.voxel_pool.rig_digest`). Augmented
+    samples add ``augment_draws (B, N, 8)`` and ``image_windows`` (list), with traffic elements
+    ``te_augment_draws (B, 8)`` and ``te_windows`` (list), for :func:`~topomask.lit.photometric.augment_batch`."""
     batch = {
         "keys": [s["key"] for s in samples],
         "images": torch.stack([s["images"] for s in samples]),
@@ -449,6 +373,9 @@ def collate(samples: list[dict[str, Any]]) -> dict[str, Any]:
         "lidar": [s["lidar"] for s in samples] if "lidar" in samples[0] else None,
         "targets": [s["targets"] for s in samples],
     }
+    if "augment_draws" in samples[0]:
+        batch.update(augment_draws=torch.stack([s["augment_draws"] for s in samples]),
+                     image_windows=[s["image_windows"] for s in samples])
     if "pooling_table" in samples[0]:
         batch["pooling_tables"] = [s["pooling_table"] for s in samples]
     else:  # the encoder's cache looks the tables up by these
@@ -457,6 +384,9 @@ def collate(samples: list[dict[str, Any]]) -> dict[str, Any]:
         batch.update(te_images=torch.stack([s["te_image"] for s in samples]),
                      te_sizes=torch.stack([s["te_size"] for s in samples]),
                      te_targets=[s["te_targets"] for s in samples])
+        if "te_augment_draw" in samples[0]:
+            batch.update(te_augment_draws=torch.stack([s["te_augment_draw"] for s in samples]),
+                         te_windows=[s["te_window"] for s in samples])
     return batch
 
 
@@ -553,3 +483,8 @@ class OpenLaneV2DataModule(pl.LightningDataModule):
 
     def predict_dataloader(self) -> DataLoader:
         return self._loader("val", shuffle=False)
+
+    def on_after_batch_transfer(self, batch: Any, dataloader_idx: int) -> Any:
+        """The training batch's photometric augmentation, on the device the batch has just reached
+        (:func:`~topomask.lit.photometric.augment_batch`); other batches pass as they are."""
+        return augment_batch(batch)

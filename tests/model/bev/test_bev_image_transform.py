@@ -5,6 +5,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
+import torch
 from bev_rigs import pinhole
 
 from topomask.model.bev.image_transform import ImagePreprocess
@@ -48,9 +49,8 @@ def test_marker_lands_where_the_new_intrinsics_project(camera: str, size_wh: tup
     jj, ii = np.meshgrid(np.arange(width) + 0.5, np.arange(height) + 0.5)
     image[(jj - u) ** 2 + (ii - v) ** 2 <= 36] = 255
     out, K_new = pre(image, K, camera)
-    assert out.shape == (3, pre.out_height, pre.out_width)
-    assert float(out.min()) >= 0.0 and float(out.max()) <= 1.0
-    weights = out[0].numpy()
+    assert out.shape == (3, pre.out_height, pre.out_width) and out.dtype == torch.uint8
+    weights = out[0].numpy().astype(np.float64)
     rows, cols = np.mgrid[: weights.shape[0], : weights.shape[1]]
     centroid = np.array([(weights * (cols + 0.5)).sum(), (weights * (rows + 0.5)).sum()]) / weights.sum()
     uvw_new = K_new @ point_cam
@@ -62,14 +62,14 @@ def test_crop_window_and_padding() -> None:
     rng = np.random.default_rng(0)
     front = rng.integers(0, 256, (128, 97, 3), dtype=np.uint8)  # portrait, 1/16 of AV2
     out, _ = pre(front, pinhole(100.0, 48.0, 64.0), "ring_front_center")
-    pixels = np.rint(out.numpy().transpose(1, 2, 0) * 255).astype(np.uint8)
+    pixels = out.numpy().transpose(1, 2, 0)
     assert pre.content_size("ring_front_center", 97, 128) == (97, 96)
     assert pre.content_size("ring_side_left", 128, 97) == (128, 95)
     assert np.array_equal(pixels[:, :97], front[22:22 + 96])
     assert not pixels[:, 97:].any()  # right padding to the common 128 px width
     other = rng.integers(0, 256, (97, 128, 3), dtype=np.uint8)
     out, _ = pre(other, pinhole(100.0, 64.0, 48.0), "ring_side_left")
-    pixels = np.rint(out.numpy().transpose(1, 2, 0) * 255).astype(np.uint8)
+    pixels = out.numpy().transpose(1, 2, 0)
     assert np.array_equal(pixels[:95], other[2:])
     assert not pixels[95:].any()  # bottom padding
 
@@ -79,7 +79,7 @@ def test_resize_matches_opencv() -> None:
     image = np.random.default_rng(1).integers(0, 256, (128, 128, 3), dtype=np.uint8)
     out, K_new = pre(image, pinhole(50.0, 64.0, 64.0), "ring_side_left")
     expected = cv2.resize(image, (64, 64), interpolation=cv2.INTER_AREA)
-    assert np.array_equal(np.rint(out.numpy().transpose(1, 2, 0) * 255).astype(np.uint8), expected)
+    assert np.array_equal(out.numpy().transpose(1, 2, 0), expected)
     assert np.allclose(K_new, pinhole(25.0, 32.0, 32.0))
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch
 
 from topomask.model.bev import IMAGE_PREPROCESS
 from topomask.model.te import TeImageTransform, boxes_from_pixels, boxes_to_pixels
@@ -31,7 +32,7 @@ def test_normalised_box_is_the_box_on_the_resized_image_over_its_size() -> None:
     np.testing.assert_allclose(boxes[0], [0.25, 0.15, 0.1, 0.1])
     image = np.zeros((height, width, 3), dtype=np.uint8)
     image[205:410, 310:465] = 255
-    tensor = transform(image).numpy()[0]
+    tensor = transform(image).numpy()[0] / 255.0
     cx, cy, w, h = boxes[0]
     rows = np.flatnonzero(tensor[:, :new_w].max(1) > 0.5)
     cols = np.flatnonzero(tensor.max(0) > 0.5)
@@ -46,8 +47,8 @@ def test_te_input_of_the_tiny_front_image_is_uncropped_and_padded_to_32() -> Non
     transform = TeImageTransform(IMAGE_PREPROCESS["tiny"].scale)
     image = np.full((128, 97, 3), 200, dtype=np.uint8)
     out = transform(image)
-    assert tuple(out.shape) == (3, 128, 128)
-    assert float(out[:, :, :97].min()) == pytest.approx(200 / 255) and float(out[:, :, 97:].max()) == 0.0
+    assert tuple(out.shape) == (3, 128, 128) and out.dtype == torch.uint8  # the loader ships uint8
+    assert int(out[:, :, :97].min()) == 200 and int(out[:, :, 97:].max()) == 0
 
 
 def test_te_input_rejects_non_rgb_uint8() -> None:

@@ -28,6 +28,7 @@ from torch import Tensor, nn
 
 from topomask.model.bev.backbone import FPN_STRIDES, IMAGENET_MEAN, IMAGENET_STD, ResNetFPN
 from topomask.model.bev.geometry import covering_depth_max, depth_bin_centres
+from topomask.model.bev.image_transform import to_unit_float
 from topomask.model.bev.lidar import LidarVoxelEncoder, validate_lidar_sweep
 from topomask.model.bev.lift import DepthContextHead, fuse_pyramid
 from topomask.model.bev.neck import BevNeck
@@ -240,8 +241,9 @@ class BevEncoder(nn.Module):
         """Run the encoder and return every intermediate (see :class:`BevEncoderOutput`).
 
         Args:
-            images: ``(B, N, 3, H, W)`` RGB in ``[0, 1]`` (ImageNet normalisation happens here); ``H``, ``W``
-                multiples of 32 (see :class:`~topomask.model.bev.image_transform.ImagePreprocess`).
+            images: ``(B, N, 3, H, W)`` RGB, ``uint8`` as the loaders ship it or float in ``[0, 1]``
+                (:func:`~topomask.model.bev.image_transform.to_unit_float`; ImageNet normalisation happens here);
+                ``H``, ``W`` multiples of 32 (see :class:`~topomask.model.bev.image_transform.ImagePreprocess`).
             intrinsics: ``(B, N, 3, 3)`` network-input intrinsics (pixels).
             cam_to_ego: ``(B, N, 4, 4)`` camera -> ego (metres).
             lidar: ``B`` sweeps ``(P_b, 4)`` ``[x, y, z, intensity]`` in the ego frame, or ``None``
@@ -252,7 +254,7 @@ class BevEncoder(nn.Module):
         """
         self._validate(images, intrinsics, cam_to_ego, lidar)
         b, n, _, height, width = images.shape
-        flat = (images.flatten(0, 1) - self.pixel_mean) / self.pixel_std
+        flat = (to_unit_float(images.flatten(0, 1)) - self.pixel_mean) / self.pixel_std
         pv = self.backbone(flat)
         depth, context = self.lift(self.lift_input(pv))
         h, w = depth.shape[-2:]

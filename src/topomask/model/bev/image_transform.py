@@ -26,6 +26,17 @@ AV2_FRONT_CAMERA = "ring_front_center"
 SIZE_MULTIPLE = 32
 
 
+def to_unit_float(images: Tensor) -> Tensor:
+    """Network-input images as float32 in ``[0, 1]``: ``uint8`` (0..255, what the loaders ship) divided by 255 (the
+    float operation the pre-processing used to run in the workers, now on the images' device); float images are
+    taken to be in ``[0, 1]`` already and come back as they are. Any shape."""
+    if images.dtype == torch.uint8:
+        return images.float() / 255.0
+    if not images.is_floating_point():
+        raise TypeError(f"network-input images must be uint8 (0..255) or float ([0, 1]), got {images.dtype}")
+    return images
+
+
 def _round_to_multiple(value: float, multiple: int = SIZE_MULTIPLE) -> int:
     return max(multiple, round(value / multiple) * multiple)
 
@@ -126,7 +137,8 @@ class ImagePreprocess:
             camera: camera name (selects the crop).
 
         Returns:
-            ``(3, out_height, out_width)`` float32 tensor in ``[0, 1]`` and the matching ``(3, 3)`` intrinsics.
+            ``(3, out_height, out_width)`` uint8 tensor (zero padding outside the content; :func:`to_unit_float`
+            turns it into the network's ``[0, 1]`` input on its device) and the matching ``(3, 3)`` intrinsics.
         """
         if image.ndim != 3 or image.shape[2] != 3:
             raise ValueError(f"camera {camera!r}: expected an (H, W, 3) RGB image, got shape {image.shape}")
@@ -140,5 +152,5 @@ class ImagePreprocess:
         canvas = np.zeros((self.out_height, self.out_width, 3), dtype=resized.dtype)
         window = resized[top:top + self.out_height, : self.out_width]
         canvas[: window.shape[0], : window.shape[1]] = window
-        tensor = torch.from_numpy(np.ascontiguousarray(canvas.transpose(2, 0, 1))).float() / 255.0
+        tensor = torch.from_numpy(np.ascontiguousarray(canvas.transpose(2, 0, 1)))
         return tensor, self.transform_intrinsics(K, camera, width, height)

@@ -33,7 +33,7 @@ import torch
 
 from topomask.io import write_bytes_atomic
 from topomask.model.bev.geometry import covering_depth_max, depth_bin_centres
-from topomask.model.bev.image_transform import ImagePreprocess
+from topomask.model.bev.image_transform import ImagePreprocess, to_unit_float
 from topomask.model.bev.lidar import voxelize_points
 from topomask.model.bev.presets import IMAGE_PREPROCESS, PRESETS, RING_CAMERAS
 from topomask.model.bev.rig import CameraRig, rig_from_calibration
@@ -223,7 +223,8 @@ def ground_splat(log_dir: Path, preset: str, preprocess: ImagePreprocess, out: P
     K, E = rig.tensors(torch.float64)
     table = build_pooling_table(K, E, image_hw, image_hw, depths, grid)  # lift at full image resolution
     depth = ground_depth_onehot(rig, image_hw, depths)
-    rgb1 = torch.cat([torch.stack(images).permute(0, 2, 3, 1), torch.ones(len(cameras), *image_hw, 1)], -1)
+    rgb1 = torch.cat([to_unit_float(torch.stack(images)).permute(0, 2, 3, 1), torch.ones(len(cameras), *image_hw, 1)],
+                     -1)
     pooled = voxel_pool(depth.reshape(-1), rgb1.reshape(-1, 4), table).view(grid.z_bins, grid.height, grid.width, 4)
     bev = pooled.sum(0)
     colour = (bev[..., :3] / bev[..., 3:].clamp(min=1)).numpy()

@@ -7,7 +7,8 @@
   stride-2 stem and one stride-2 stage per entry of ``channels`` (stride ``2 ** (1 + len(channels))``): the tiny
   world's front image is 128 px high and its traffic elements a few pixels, so stride 32 would leave nothing.
 
-Input ``(B, 3, H, W)`` in ``[0, 1]``; ImageNet normalisation is applied here (torchvision's mean / std).
+Input ``(B, 3, H, W)``, ``uint8`` as the loaders ship it or float in ``[0, 1]``; ImageNet normalisation is applied
+here (torchvision's mean / std).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from torch import Tensor, nn
 from torchvision.models.resnet import BasicBlock
 
 from topomask.model.bev.backbone import IMAGENET_MEAN, IMAGENET_STD, RESNETS, load_resnet
+from topomask.model.bev.image_transform import to_unit_float
 
 
 def _stage(in_ch: int, out_ch: int) -> nn.Sequential:
@@ -62,4 +64,4 @@ class TeBackbone(nn.Module):
             raise ValueError(f"te.backbone.depth must be 'small' or one of {sorted(RESNETS)}, got {depth!r}")
 
     def forward(self, images: Tensor) -> Tensor:
-        return self.body((images - self.mean) / self.std)
+        return self.body((to_unit_float(images) - self.mean) / self.std)

@@ -74,7 +74,8 @@ class TeImageTransform:
         return -(-new_w // SIZE_DIVISOR) * SIZE_DIVISOR, -(-new_h // SIZE_DIVISOR) * SIZE_DIVISOR
 
     def __call__(self, image: np.ndarray) -> Tensor:
-        """``(H, W, 3)`` uint8 RGB -> ``(3, H', W')`` float32 in ``[0, 1]`` (content top-left, zero padding)."""
+        """``(H, W, 3)`` uint8 RGB -> ``(3, H', W')`` uint8 (content top-left, zero padding; the network's ``[0, 1]``
+        input is :func:`topomask.model.bev.image_transform.to_unit_float` of it)."""
         if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
             raise ValueError(f"TE front image: expected an (H, W, 3) uint8 RGB image, got {image.shape} {image.dtype}")
         height, width = image.shape[:2]
@@ -85,4 +86,4 @@ class TeImageTransform:
         out_w, out_h = self.canvas_size(width, height)
         canvas = np.zeros((out_h, out_w, 3), dtype=np.uint8)
         canvas[:new_h, :new_w] = resized
-        return torch.from_numpy(np.ascontiguousarray(canvas.transpose(2, 0, 1))).float() / 255.0
+        return torch.from_numpy(np.ascontiguousarray(canvas.transpose(2, 0, 1)))
