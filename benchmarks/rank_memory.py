@@ -8,7 +8,7 @@ prints it on a GPU machine):
   ``te=on`` the traffic-element branch's second ResNet-50);
 * its ``data.num_workers`` DataLoader workers (forked: the pages they share with the rank are counted once, by
   proportional set size, PSS, from ``/proc/<pid>/smaps_rollup``);
-* the batches in flight in ``/dev/shm`` (``num_workers x prefetch_factor`` batches, float32 images).
+* the batches in flight in ``/dev/shm`` (``num_workers x prefetch_factor`` batches, uint8 images).
 
 The script builds a miniature OpenLane-V2 release at the real AV2 image sizes (``tests/olv2_release.py``, once, under
 ``--work``), composes ``recipe=paper data=openlane_v2`` exactly as ``python -m topomask.run`` does, builds the paper
