@@ -4,6 +4,9 @@ to disk and read one frame at a time, a paper-shape frame within 2 MiB, and file
 from __future__ import annotations
 
 import importlib.util
+import json
+import subprocess
+import sys
 import tracemalloc
 from pathlib import Path
 
@@ -98,6 +101,30 @@ def test_a_paper_shape_frame_is_at_most_2_mib_on_disk(tmp_path: Path) -> None:
     per_frame = path.stat().st_size / 3
     assert dense_bytes > 16e6 and per_frame <= 2 * 2**20, (per_frame, dense_bytes)
     assert np.array_equal(cache[1]["topology"], frames[1]["topology"])
+
+
+def _streamed_peak_rss_mib(work: Path, frames: int) -> float:
+    """Peak RSS (MiB) of the benchmark's streamed path, ``frames`` paper-shape frames written, re-read and decoded,
+    in a process of its own (``ru_maxrss`` is a high-water mark)."""
+    proc = subprocess.run([sys.executable, str(BENCHMARK), "--work", str(work), "--frames", str(frames),
+                           "--only", "streamed"], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    line = next(x for x in proc.stdout.splitlines() if x.startswith(_benchmark().RESULT_TAG))
+    result = json.loads(line.split(" ", 1)[1])
+    assert result["frames"] == frames
+    return float(result["peak_rss_mib"])
+
+
+@pytest.mark.slow
+def test_ten_thousand_paper_frames_fit_in_8_gib(tmp_path: Path) -> None:
+    """The eval's working set at paper scale: the peak RSS of writing, re-reading and decoding 16 and 144 paper-shape
+    frames (1.22 GiB both on 2026-12-24, 0.04 MiB a frame), extrapolated linearly to 10,000 (Subset A's val has about
+    4,800, the geographic splits' about twice that), stays under 8 GiB. The dense in-memory cache grew 16 MiB a frame
+    (151 GiB at 10,000)."""
+    small, large = _streamed_peak_rss_mib(tmp_path, 16), _streamed_peak_rss_mib(tmp_path, 144)
+    per_frame = max(0.0, (large - small) / (144 - 16))
+    at_10k_gib = (large + per_frame * (10_000 - 144)) / 1024
+    assert at_10k_gib <= 8.0, (small, large, per_frame)
 
 
 def test_reading_the_cache_holds_one_frame_at_a_time(tmp_path: Path) -> None:
