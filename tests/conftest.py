@@ -36,5 +36,14 @@ def pytest_collection_modifyitems(config, items: list) -> None:
     another's pending tail, so the long tests that start first overlap with the short ones, and what is left at the
     end to balance is short. Collected last, a multi-minute training started when the other worker had nothing left
     to steal, and the run waited for it alone.
+
+    The ``paper_scale`` tests (about 17 GiB resident each, on a machine without swap) run only where the ``-m``
+    expression names them (``pytest -m paper_scale -n 0``, a phase of its own in ``.ci/run``); any other run
+    deselects them, as pytest reports.
     """
+    if "paper_scale" not in (config.option.markexpr or ""):
+        kept = [item for item in items if item.get_closest_marker("paper_scale") is None]
+        if len(kept) < len(items):
+            config.hook.pytest_deselected(items=[item for item in items if item not in kept])
+            items[:] = kept
     items.sort(key=lambda item: (item.get_closest_marker("training") is None, item.get_closest_marker("slow") is None))

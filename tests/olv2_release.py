@@ -21,7 +21,8 @@ Info JSON (key order as in ``data/README.md``)::
                          intrinsic: {K 3x3, distortion 3}}},                          # pixels; k1, k2, k3
      pose: {rotation 3x3, translation 3},                                              # ego -> city, metres
      annotation: {lane_centerline: [{id: str, points [201, 3], is_intersection_or_connector: bool}],
-                  traffic_element: [], topology_lclc [n][n] 0/1, topology_lcte [n][0]}}
+                  traffic_element: [{id: int, category: int, attribute: int, points [[x1, y1], [x2, y2]]}],
+                  topology_lclc [n][n] 0/1, topology_lcte [n][t] 0/1}}
 
 Frames: ego frame x forward, y left, z up; camera frame x right, y down, z forward (AV2). ``annotation`` is
 written only in the parts of ``with_annotation_in`` (the public test split has none). Lane ids are strings, as
@@ -46,6 +47,10 @@ with a junction the ego drives towards at the segment's speed: every lane is cut
 pieces with successor links, and a right turn (and sometimes a left turn) leaves the junction. Frames of a
 segment see the junction at different distances, so the lanes change from frame to frame and with the seed.
 Images: a vertical gradient plus low-resolution noise, with the lanes projected through K and the extrinsic.
+Traffic elements (``traffic_elements`` per annotated frame, none by default): boxes in the upper half of the
+original front image (pixels), drawn into it as filled rectangles, attribute 0..12 (category 1, a light, for
+attributes 0-3, else 2, a sign, as the devkit's attribute list splits them), each linked to one centerline in
+``topology_lcte``.
 
 Pickles (``collect_pickles``): the unmodified devkit's ``collect()`` in its side venv, per part, as its
 ``data/OpenLane-V2/preprocess.py`` does (point interval 1 for train, 20 for val / test). ``collect()`` keeps
@@ -79,6 +84,8 @@ POINTS_PER_LANE = 201
 BOX_X, BOX_Y = 50.0, 25.0  # metres, half extents of the released GT box
 FRAME_STEP_NS = 500_000_000  # 2 Hz
 JPEG_QUALITY = 80
+FRONT_CAMERA = "ring_front_center"
+TE_COLOURS = ((40, 40, 220), (40, 200, 40), (40, 200, 230), (230, 230, 230))  # BGR: red, green, yellow, white
 DECIMALS = 4
 
 SHARED_SPLIT_DEFS = Path(__file__).resolve().parents[2] / "shared" / "data" / "openlane-v2-split-defs"
@@ -407,10 +414,27 @@ def _matrix(value: np.ndarray) -> list:
     return np.round(np.asarray(value, dtype=np.float64), 10).tolist()
 
 
+def _traffic_elements(rng: np.random.Generator, count: int, width: int, height: int, lanes: int
+                      ) -> tuple[list[dict[str, Any]], list[list[int]]]:
+    """``count`` traffic elements in a ``width x height`` front image and the ``(lanes, count)`` lcte links (element
+    ``k`` to centerline ``k % lanes``)."""
+    elements = []
+    for k in range(count):
+        w, h = rng.uniform(0.02, 0.05) * width, rng.uniform(0.03, 0.08) * height
+        x1, y1 = rng.uniform(0.1, 0.85) * width, rng.uniform(0.05, 0.4) * height
+        attribute = int(rng.integers(0, 13))
+        elements.append({"id": 2000 + k, "category": 1 if attribute < 4 else 2, "attribute": attribute,
+                         "points": [[round(x1, 2), round(y1, 2)], [round(x1 + w, 2), round(y1 + h, 2)]]})
+    lcte = [[int(lanes and k % lanes == i) for k in range(count)] for i in range(lanes)]
+    return elements, lcte
+
+
 def _frame_json(part: str, segment_id: str, log_id: str, ts: int, pose: tuple[np.ndarray, np.ndarray],
                 calibration: Mapping[str, tuple[np.ndarray, np.ndarray, np.ndarray]],
-                lanes: tuple[list[np.ndarray], list[bool], list[tuple[int, int]]] | None) -> dict[str, Any]:
-    """The info JSON dict of one frame; ``lanes`` None writes no ``annotation``."""
+                lanes: tuple[list[np.ndarray], list[bool], list[tuple[int, int]]] | None,
+                traffic: tuple[list[dict[str, Any]], list[list[int]]] = ([], [])) -> dict[str, Any]:
+    """The info JSON dict of one frame; ``lanes`` None writes no ``annotation``; ``traffic`` is the frame's
+    ``(traffic_element, topology_lcte)``."""
     sensor = {cam: {"image_path": image_relpath(part, segment_id, cam, ts),
                     "extrinsic": {"rotation": _matrix(rot), "translation": _matrix(trans)},
                     "intrinsic": {"K": _matrix(K), "distortion": list(CAMERAS[cam].distortion)}}
@@ -427,14 +451,16 @@ def _frame_json(part: str, segment_id: str, log_id: str, ts: int, pose: tuple[np
             "lane_centerline": [{"id": str(1000 + i), "points": np.round(p, DECIMALS).tolist(),
                                  "is_intersection_or_connector": flag}
                                 for i, (p, flag) in enumerate(zip(lines, flags))],
-            "traffic_element": [], "topology_lclc": lclc, "topology_lcte": [[] for _ in lines]}
+            "traffic_element": traffic[0], "topology_lclc": lclc,
+            "topology_lcte": traffic[1] if traffic[0] else [[] for _ in lines]}
     return frame
 
 
 def _write_segment(root: Path, part: str, segment_id: str, stamps: list[int], seed: int, annotated: bool,
                    calibration: Mapping[str, tuple[np.ndarray, np.ndarray, np.ndarray]],
-                   sizes: Mapping[str, tuple[int, int]]) -> None:
-    """Write one segment's images and info JSONs; ``calibration`` is camera -> (rotation, translation, K)."""
+                   sizes: Mapping[str, tuple[int, int]], traffic_elements: int = 0) -> None:
+    """Write one segment's images and info JSONs; ``calibration`` is camera -> (rotation, translation, K);
+    ``traffic_elements`` per annotated frame in the front camera."""
     key = int(segment_id) if segment_id.isdigit() else zlib.crc32(segment_id.encode())
     rng = np.random.default_rng([seed, key])
     scene = _scene(rng)
@@ -442,9 +468,16 @@ def _write_segment(root: Path, part: str, segment_id: str, stamps: list[int], se
     for k, (ts, pose) in enumerate(zip(stamps, poses)):
         frame_rng = np.random.default_rng([seed, key, k])
         lanes = _lanes(scene, (ts - stamps[0]) / 1e9, float(frame_rng.normal(0.0, 0.1)))
+        count = traffic_elements if annotated else 0
+        traffic = _traffic_elements(np.random.default_rng([seed, key, k, 1]), count, *sizes[FRONT_CAMERA],
+                                    len(lanes[0]))
         for cam, (rot, trans, K) in calibration.items():
             image = _image(frame_rng, *sizes[cam])
             _draw(image, lanes[0], rot, trans, K)
+            for element in traffic[0] if cam == FRONT_CAMERA else ():
+                (x1, y1), (x2, y2) = element["points"]
+                cv2.rectangle(image, (round(x1), round(y1)), (round(x2), round(y2)),
+                              TE_COLOURS[element["attribute"] % len(TE_COLOURS)], -1)
             path = root / image_relpath(part, segment_id, cam, ts)
             path.parent.mkdir(parents=True, exist_ok=True)
             if not cv2.imwrite(str(path), image, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY]):
@@ -452,13 +485,13 @@ def _write_segment(root: Path, part: str, segment_id: str, stamps: list[int], se
         info = root / part / segment_id / "info" / f"{ts}.json"
         info.parent.mkdir(parents=True, exist_ok=True)
         frame = _frame_json(part, segment_id, log_id_of(segment_id), ts, pose, calibration,
-                            lanes if annotated else None)
+                            lanes if annotated else None, traffic)
         info.write_text(json.dumps(frame))
 
 
 def build_release(root: Path, segments: Mapping[str, Sequence[str]] | None = None, frames_per_segment: int = 2,
                   seed: int = 0, with_annotation_in: Iterable[str] = ("train", "val"),
-                  image_scale: float = 1.0) -> ReleaseInfo:
+                  image_scale: float = 1.0, traffic_elements: int = 0) -> ReleaseInfo:
     """Write a miniature OpenLane-V2 Subset-A release under ``root`` (layout and format: module docstring).
 
     Args:
@@ -468,6 +501,8 @@ def build_release(root: Path, segments: Mapping[str, Sequence[str]] | None = Non
         seed: lanes, poses of made-up segments and images; two seeds give different releases.
         with_annotation_in: the parts whose info JSONs carry ``annotation``.
         image_scale: image size relative to AV2's (K scales with it); 1.0 writes the real sizes.
+        traffic_elements: traffic elements in each annotated frame's front image (0: the ``traffic_element``
+            lists stay empty).
 
     Returns:
         What was written.
@@ -476,8 +511,8 @@ def build_release(root: Path, segments: Mapping[str, Sequence[str]] | None = Non
     unknown = set(segments) - set(PARTS)
     if unknown:
         raise ValueError(f"unknown parts {sorted(unknown)}: expected a subset of {PARTS}")
-    if frames_per_segment < 1 or not 0.0 < image_scale <= 1.0:
-        raise ValueError("frames_per_segment must be >= 1 and image_scale in (0, 1]")
+    if frames_per_segment < 1 or not 0.0 < image_scale <= 1.0 or traffic_elements < 0:
+        raise ValueError("frames_per_segment must be >= 1, image_scale in (0, 1] and traffic_elements >= 0")
     annotated = tuple(p for p in PARTS if p in set(with_annotation_in))
     sizes = {cam: (max(8, round(s.width * image_scale)), max(8, round(s.height * image_scale)))
              for cam, s in CAMERAS.items()}
@@ -489,7 +524,8 @@ def build_release(root: Path, segments: Mapping[str, Sequence[str]] | None = Non
     for part in PARTS:
         for segment_id in segments.get(part, ()):
             stamps = _timestamps(part, segment_id, frames_per_segment)
-            _write_segment(root, part, segment_id, stamps, seed, part in annotated, calibration, sizes)
+            _write_segment(root, part, segment_id, stamps, seed, part in annotated, calibration, sizes,
+                           traffic_elements)
             data_dict[part][segment_id] = tuple(str(ts) for ts in stamps)
     listing = {part: {seg: [f"{ts}.json" for ts in stamps] for seg, stamps in segs.items()}
                for part, segs in data_dict.items()}
