@@ -15,7 +15,8 @@ writer packs and the reader decodes every frame.
   task's ``score`` holds one output type's predictions.
 
 Prints one line per path and ``RAW_CACHE_RESULT <json>`` (bytes per frame, peak RSS, s/frame, the ratios). Peak RSS
-is the process's high-water mark (``ru_maxrss``), so the baseline runs in a child process of its own.
+is the process's high-water mark (``VmHWM``, :func:`topomask.harness.machine.peak_rss_bytes`), so the baseline runs in
+a child process of its own.
 
 Example::
 
@@ -35,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
+from topomask.harness.machine import peak_rss_bytes
 from topomask.harness.raw_cache import write_cache
 from topomask.lit.predictions import decode_options, frame_predictions
 from topomask.raster.grid import BevGrid
@@ -80,7 +82,11 @@ def paper_frame(rng: np.random.Generator, n_queries: int, grid: BevGrid, coverag
 
 
 def peak_rss_mib() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # KiB on Linux
+    """This process's peak resident memory in MiB (``VmHWM``; ``ru_maxrss`` where /proc has none)."""
+    peak = peak_rss_bytes()
+    if peak is None:
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # KiB on Linux
+    return peak / 2**20
 
 
 def run_baseline(args: argparse.Namespace) -> dict[str, float]:
@@ -147,7 +153,7 @@ def main() -> int:
         print(RESULT_TAG + json.dumps(result))
         return 0
     results = {}
-    for name in ("baseline", "streamed"):  # each in its own process: ru_maxrss is a high-water mark
+    for name in ("baseline", "streamed"):  # each in its own process: the peak is a high-water mark
         proc = subprocess.run([sys.executable, __file__, *sys.argv[1:], "--only", name], capture_output=True,
                               text=True, check=True)
         line = next(x for x in proc.stdout.splitlines() if x.startswith(RESULT_TAG))

@@ -20,12 +20,13 @@ import math
 import os
 import subprocess
 import sys
-import threading
+import time
 from pathlib import Path
 
 import pytest
 
 from tests.olv2_release import build_release
+from topomask.harness.machine import peak_rss_bytes
 from topomask.harness.records import read_record
 from topomask.metrics.submission_check import load_submission
 
@@ -41,22 +42,22 @@ pytestmark = pytest.mark.paper_scale
 
 def _job(work: Path, *overrides: str, timeout_s: float) -> tuple[str, float]:
     """Run ``python -m topomask.run`` with :data:`OVERRIDES` and ``overrides`` from ``work``; returns its output and
-    the peak resident memory (GiB) of the job and the loader workers it waited for."""
+    the job process's peak resident memory in GiB (its ``VmHWM``, read until it exits: ``ru_maxrss`` would count
+    the pytest process it was forked from)."""
     env = {**os.environ, "TOPOMASK_RUNS": str(work / "runs"), "TOPOMASK_CACHE": str(work / "cache")}
     log = work / f"job-{len(list(work.glob('job-*.log')))}.log"
+    peak, deadline = 0, time.monotonic() + timeout_s
     with log.open("w") as out:
         proc = subprocess.Popen([sys.executable, "-m", "topomask.run", *OVERRIDES, *overrides], cwd=work, env=env,
                                 stdout=out, stderr=subprocess.STDOUT)
-        timer = threading.Timer(timeout_s, proc.kill)
-        timer.start()
-        try:
-            _, status, usage = os.wait4(proc.pid, 0)  # wait4: the peak RSS of this job alone
-        finally:
-            timer.cancel()
-        proc.returncode = os.waitstatus_to_exitcode(status)
+        while proc.poll() is None:
+            peak = max(peak, peak_rss_bytes(proc.pid) or 0)
+            if time.monotonic() > deadline:
+                proc.kill()
+            time.sleep(0.2)
     text = log.read_text()
     assert proc.returncode == 0, f"exit {proc.returncode} (killed after {timeout_s} s?):\n{text[-4000:]}"
-    return text, usage.ru_maxrss / 2**20  # kB -> GiB
+    return text, peak / 2**30
 
 
 @pytest.fixture(scope="module")

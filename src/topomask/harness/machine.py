@@ -47,3 +47,21 @@ def cpu_kind(flags: frozenset[str] | None = None) -> str:
     if not flags:
         return "unknown"
     return next((kind for kind, marks in CPU_KINDS if flags & marks), "other")
+
+
+def peak_rss_bytes(pid: int | str = "self") -> int | None:
+    """The high-water mark of process ``pid``'s resident memory in bytes (``VmHWM`` of ``/proc/<pid>/status``), or
+    ``None`` where there is no such line (not Linux, or the process has exited).
+
+    Not ``getrusage``'s ``ru_maxrss``: Linux keeps a process's peak across ``execve``, and a child forked from a
+    large process starts with its parent's resident pages counted, so a job started from a 19 GB test worker
+    reports at least 19 GB. ``VmHWM`` belongs to the process's own address space, new at ``execve``.
+    """
+    try:
+        text = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return None
+    for line in text.splitlines():
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) * 1024  # kB
+    return None
