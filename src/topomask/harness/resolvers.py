@@ -1,7 +1,8 @@
 """OmegaConf resolvers used by ``conf/`` and the project folders the harness composes from.
 
-``${topomask_root:}`` is the project folder holding ``conf/`` and ``sweeps/`` (the harness is
-used from an editable / source install, as the configs live next to the package, not inside it).
+``${topomask_root:}`` is the folder holding ``conf/`` and ``sweeps/`` (:data:`CONFIG_ROOT`): the project folder of a
+source checkout or an editable install, where they sit at the top level, and the package's ``_configs/`` in an
+installed wheel, which ships copies of both (the build hook in ``setup.py``).
 ``${topomask_cwd:}`` is the folder the command was started in (runs, caches and reports go there).
 ``${topomask_dirname:<override_dirname>}`` turns Hydra's override-derived job name into a folder
 name: ``default`` when a job has no overrides, a hash tail when the name would be too long.
@@ -21,9 +22,29 @@ from typing import Final
 from omegaconf import OmegaConf
 
 PROJECT_ROOT: Final[Path] = Path(__file__).resolve().parents[3]
-CONF_DIR: Final[Path] = PROJECT_ROOT / "conf"
-SWEEPS_DIR: Final[Path] = PROJECT_ROOT / "sweeps"
+"""The source checkout the package runs from (``src/topomask/harness`` three levels up); in an installed wheel,
+whatever folder lies there (``lib/pythonX.Y``), which holds no configs."""
 PRIMARY_CONFIG: Final[str] = "run"
+
+
+def config_root(project_root: Path = PROJECT_ROOT) -> Path:
+    """The folder whose ``conf/`` and ``sweeps/`` the harness composes from: ``project_root`` when it holds
+    ``conf/run.yaml`` and ``sweeps/`` (a checkout, an editable install), else the installed package's ``_configs/``.
+
+    Raises:
+        FileNotFoundError: neither has them (a wheel built without the ``setup.py`` hook).
+    """
+    for root in (project_root, Path(__file__).resolve().parents[1] / "_configs"):
+        if (root / "conf" / f"{PRIMARY_CONFIG}.yaml").is_file() and (root / "sweeps").is_dir():
+            return root
+    raise FileNotFoundError(f"topomask: no conf/{PRIMARY_CONFIG}.yaml and sweeps/ beside the package "
+                            f"({project_root}) or inside it ({Path(__file__).resolve().parents[1] / '_configs'}): "
+                            f"install from the project folder (pip install .), whose build copies them in")
+
+
+CONFIG_ROOT: Final[Path] = config_root()
+CONF_DIR: Final[Path] = CONFIG_ROOT / "conf"
+SWEEPS_DIR: Final[Path] = CONFIG_ROOT / "sweeps"
 
 
 MAX_DIRNAME: Final[int] = 120
@@ -67,7 +88,7 @@ def slurm_mem_gb(ranks: int | str, workers: int | str, model: Mapping[str, float
 def register_resolvers() -> None:
     """Register the ``topomask_*`` resolvers (idempotent)."""
     resolvers = {
-        "topomask_root": lambda: str(PROJECT_ROOT),
+        "topomask_root": lambda: str(CONFIG_ROOT),
         "topomask_cwd": lambda: os.getcwd(),
         "topomask_dirname": _dirname,
         "topomask_ships_traffic_elements": ships_traffic_elements,
