@@ -1,10 +1,12 @@
-"""One-shot GPU check (issue 12): one table, non-zero exit on any failure, within 8 minutes on one H100.
+"""One-shot GPU check: one table, non-zero exit on any failure, within 5 minutes on one H100 (a lent device's
+15 minutes then hold the machine's start, one run and one rerun).
 
     python benchmarks/gpu_check.py --device cuda --out gpu_check.csv   # the GPU run (paper sizes, batch 8)
     python benchmarks/gpu_check.py --device cpu --tiny                 # the CPU fallback the test suite runs
 
 Each section runs in a fresh child process (so peak memory is its own) under ``--timeout`` seconds, all of them
-within ``--budget`` seconds (default 450; a section the budget no longer covers fails as skipped):
+within ``--budget`` seconds (default 300; a section the budget no longer covers fails as skipped), the most
+informative first:
 
 * ``cuda``: torch / CUDA versions, the device, and a bf16 matrix product checked against fp32.
 * ``train_ma`` / ``train_bda``: the model built through the harness's own builder
@@ -40,7 +42,11 @@ within ``--budget`` seconds (default 450; a section the budget no longer covers 
 
 Peak memory is ``torch.cuda.max_memory_allocated`` after a reset in each section; on CPU the process's max RSS
 (train) or "n/a". The table is printed with pandas (``to_markdown`` where ``tabulate`` is installed, else
-``to_string``); ``--out FILE`` (.csv or .json) writes it atomically.
+``to_string``); ``--out FILE`` (.csv or .json) writes it atomically after every section, and each section's rows
+are printed as it ends, so a run stopped half way (a device call's time limit) keeps what it measured.
+
+It runs from a checkout without an install: the repository's ``src/`` goes on ``sys.path`` (and on the
+``PYTHONPATH`` of the processes it starts) when no ``topomask`` is importable otherwise.
 """
 
 from __future__ import annotations
@@ -61,6 +67,20 @@ from typing import Any
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
+SRC = REPO / "src"
+
+
+def _import_path() -> list[str]:
+    """``[src/]`` when ``topomask`` is not importable otherwise (a checkout without an install), else ``[]``."""
+    import importlib.util
+
+    if importlib.util.find_spec("topomask") is None and (SRC / "topomask").is_dir():
+        return [str(SRC)]
+    return []
+
+
+EXTRA_PATH = _import_path()
+sys.path[:0] = EXTRA_PATH
 SECTIONS = ("cuda", "train_ma", "train_bda", "bev_pool", "evaluator", "ddp")
 #: TopoBDA's decoder latency (ms) and memory (GB) per attention kind, measured on an A6000
 TOPOBDA_DECODER = {"bda": (18.5, 1.5), "ma": (24.8, 5.1)}
@@ -326,7 +346,8 @@ def launch_ddp(root: Path, watched: Path) -> subprocess.CompletedProcess:
     audit.mkdir(exist_ok=True)
     env = dict(os.environ, TOPOMASK_RUNS=str(root / "runs"), TOPOMASK_CACHE=str(root / "cache"),
                GPU_CHECK_AUDIT_ROOT=str(watched), GPU_CHECK_AUDIT_LOG=str(audit), OMP_NUM_THREADS="1",
-               PYTHONPATH=os.pathsep.join(p for p in (str(HERE / "rank_audit"), os.environ.get("PYTHONPATH")) if p))
+               PYTHONPATH=os.pathsep.join(p for p in (str(HERE / "rank_audit"), *EXTRA_PATH,
+                                                      os.environ.get("PYTHONPATH")) if p))
     return subprocess.run([sys.executable, "-m", "topomask.run", *DDP_OVERRIDES], cwd=root, env=env,
                           capture_output=True, text=True)
 
@@ -447,7 +468,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                         help="seconds per section (default 150; --tiny: 120)")
     parser.add_argument("--budget", type=float, default=None,
                         help="seconds for all sections together, each getting min(--timeout, what is left) "
-                             "(default 450, inside the issue's 8 minutes; --tiny: 900)")
+                             "(default 300: a lent device's 15 minutes hold its start, a run and a rerun; --tiny: "
+                             "900)")
     parser.add_argument("--batch", type=int, default=None, help="training / decoder batch (default 8; --tiny: 1)")
     parser.add_argument("--out", type=Path, default=None, help="also write the table to FILE (.csv or .json)")
     parser.add_argument("--ddp-work", type=Path, default=None,
@@ -461,7 +483,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     if args.out is not None and args.out.suffix not in (".csv", ".json"):
         parser.error(f"--out: expected a .csv or .json file name, got {str(args.out)!r}")
     args.timeout = args.timeout or (120.0 if args.tiny else 150.0)
-    args.budget = args.budget or (900.0 if args.tiny else 450.0)
+    args.budget = args.budget or (900.0 if args.tiny else 300.0)
     if args.timeout <= 0 or args.budget <= 0:
         parser.error(f"--timeout / --budget: expected positive seconds, got {args.timeout} / {args.budget}")
     return args
@@ -474,19 +496,21 @@ def main(argv: list[str] | None = None) -> int:
         print(ROWS_TAG + json.dumps(SECTION_FUNCTIONS[args.worker](args, sizes)), flush=True)
         return 0
     start = time.perf_counter()
+    print(f"# gpu_check: device {args.device}, {'tiny (CPU fallback) sizes' if args.tiny else 'paper sizes'}, "
+          f"sections {','.join(args.sections)}; BEV encoders built with bev.weights=null (random ResNet weights: "
+          f"no ImageNet download on an offline machine)\n", flush=True)
     rows = []
     for section in args.sections:
         left = args.budget - (time.perf_counter() - start)
-        rows += run_section(section, args, min(args.timeout, left))
+        section_rows = run_section(section, args, min(args.timeout, left))
+        rows += section_rows
+        print(render(table(section_rows)) + "\n", flush=True)
+        if args.out is not None:  # what is measured so far survives a kill
+            write_out(table(rows), args.out)
     frame = table(rows)
     failed = int((frame["status"] == "fail").sum())
-    print(f"# gpu_check: device {args.device}, {'tiny (CPU fallback) sizes' if args.tiny else 'paper sizes'}, "
-          f"sections {','.join(args.sections)}; BEV encoders built with bev.weights=null (random ResNet weights: "
-          f"no ImageNet download on an offline machine)\n")
     print(render(frame))
-    print(f"\ngpu_check: {failed} failed of {len(frame)} rows in {time.perf_counter() - start:.0f} s")
-    if args.out is not None:
-        write_out(frame, args.out)
+    print(f"\ngpu_check: {failed} failed of {len(frame)} rows in {time.perf_counter() - start:.0f} s", flush=True)
     return 1 if failed else 0
 
 

@@ -13,8 +13,10 @@ from __future__ import annotations
 import csv
 import json
 import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -36,6 +38,28 @@ def run_check(*args: str, timeout: float = 900) -> subprocess.CompletedProcess:
 def value(rows: list[dict], section: str, metric: str) -> dict:
     (match,) = [r for r in rows if r["section"] == section and r["metric"] == metric]
     return match
+
+
+@pytest.mark.slow
+def test_a_check_killed_half_way_keeps_its_finished_sections_in_out(tmp_path: Path) -> None:
+    """A device call that runs out of time kills the check mid-section: ``--out`` already holds every finished
+    section's rows (written after each one), and the run was started from an empty folder."""
+    out = tmp_path / "table.csv"
+    proc = subprocess.Popen([sys.executable, str(SCRIPT), "--device", "cpu", "--tiny", "--sections", "cuda,train_ma",
+                             "--out", str(out)], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, start_new_session=True)
+    deadline = time.monotonic() + 300
+    try:
+        while not out.exists():
+            assert proc.poll() is None, proc.communicate()[0][-3000:]
+            assert time.monotonic() < deadline, "no --out after 300 s"
+            time.sleep(0.1)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)  # the check and its train_ma child, mid-section
+        printed = proc.communicate()[0]
+    rows = list(csv.DictReader(out.open()))
+    assert rows and {r["section"] for r in rows} == {"cuda"}, rows
+    assert "section wall time" in printed  # the section's rows were printed as it ended
 
 
 @pytest.mark.slow
