@@ -9,6 +9,10 @@ within ``--budget`` seconds (default 300; a section the budget no longer covers 
 informative first:
 
 * ``cuda``: torch / CUDA versions, the device, and a bf16 matrix product checked against fp32.
+* ``train_te``: the same with the traffic-element branch on (``te=on``: the paper preset's second ResNet-50 and its
+  DAB-DETR on the 1550 x 2048 front camera at half size), one bf16 AdamW step at batch 8 beside the GPU memory
+  model's 62.7 GiB; an OOM is a failed row that names the batch, with no smaller batch after it. Then the host syncs
+  of one step: :class:`topomask.lit.host_syncs.HostSyncCounter` and, on CUDA, ``torch.cuda.set_sync_debug_mode``.
 * ``train_ma`` / ``train_bda``: the model built through the harness's own builder
   (:func:`topomask.harness.stack.module` on a Hydra compose of ``recipe=paper attention=<ma|bda> sensor=camera
   bev.weights=null``, so it follows the presets; ``--tiny``: ``recipe=tiny``). The ResNet starts from random
@@ -81,7 +85,7 @@ def _import_path() -> list[str]:
 
 EXTRA_PATH = _import_path()
 sys.path[:0] = EXTRA_PATH
-SECTIONS = ("cuda", "train_ma", "train_bda", "bev_pool", "evaluator", "ddp")
+SECTIONS = ("cuda", "train_te", "train_ma", "train_bda", "bev_pool", "evaluator", "ddp")
 #: TopoBDA's decoder latency (ms) and memory (GB) per attention kind, measured on an A6000
 TOPOBDA_DECODER = {"bda": (18.5, 1.5), "ma": (24.8, 5.1)}
 ROWS_TAG = "GPU_CHECK_ROWS "
@@ -272,6 +276,92 @@ def train_section(args: argparse.Namespace, sizes: Sizes) -> list[dict[str, Any]
     return rows
 
 
+def te_batch(batch: dict[str, Any], front_wh: tuple[int, int], scale: float, device: Any) -> dict[str, Any]:
+    """``batch`` plus the traffic-element branch's inputs: the front image of an original ``front_wh`` (width, height)
+    camera at ``scale`` (:class:`~topomask.model.te.TeImageTransform`, padded), random pixels, and three traffic
+    elements per sample, each controlling one of the first lanes."""
+    import torch
+
+    from topomask.model.te import TeImageTransform, TeTargets
+
+    size, lanes = len(batch["targets"]), len(batch["targets"][0])
+    width, height = TeImageTransform(scale).canvas_size(*front_wh)
+    boxes = torch.tensor([[0.3, 0.2, 0.04, 0.08], [0.5, 0.25, 0.05, 0.1], [0.7, 0.2, 0.04, 0.08]])
+    lcte = torch.zeros(lanes, 3)
+    lcte[torch.arange(3) % lanes, torch.arange(3)] = 1.0
+    targets = TeTargets(boxes, torch.tensor([1, 5, 10]), lcte).to(device)
+    return {**batch, "te_images": torch.rand(size, 3, height, width, device=device),
+            "te_sizes": torch.tensor([front_wh] * size, device=device), "te_targets": [targets] * size}
+
+
+def step_syncs(module: Any, batch: dict[str, Any], device: Any) -> tuple[int, int, int | None]:
+    """The host syncs of one bf16 forward + losses + backward: :class:`~topomask.lit.host_syncs.HostSyncCounter`'s
+    calls and operators, and on CUDA the synchronising operations ``torch.cuda.set_sync_debug_mode("warn")`` reports
+    (``None`` on CPU)."""
+    import warnings
+
+    import torch
+
+    from topomask.lit.host_syncs import HostSyncCounter
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        if device.type == "cuda":
+            torch.cuda.set_sync_debug_mode("warn")
+        try:
+            with HostSyncCounter() as syncs, torch.autocast(device.type, dtype=torch.bfloat16):
+                _, losses = module.compute_losses(batch)
+                losses["loss"].backward()
+        finally:
+            if device.type == "cuda":
+                torch.cuda.set_sync_debug_mode("default")
+    module.zero_grad(set_to_none=True)
+    blocking = sum("synchroniz" in str(w.message) for w in caught) if device.type == "cuda" else None
+    return syncs.total_calls, syncs.total_ops, blocking
+
+
+def te_train_section(args: argparse.Namespace, sizes: Sizes) -> list[dict[str, Any]]:
+    """The recipe with its traffic-element branch (``te=on``; the paper preset's second ResNet-50 DAB-DETR): one
+    bf16 training step at the full batch, its time and peak memory. No smaller batch after an OOM: the row fails and
+    names the batch, since the GPU memory model (docs/measurements/gpu-memory.md) says batch 8 fits."""
+    import torch
+
+    import train_step
+    from topomask.harness import stack
+    from topomask.harness.sweeps import compose_cell, composer
+
+    device = torch.device(args.device)
+    with composer():
+        cfg = compose_cell([f"recipe={sizes.recipe}", "te=on", "sensor=camera", "bev.weights=null"]).cfg
+    torch.manual_seed(0)
+    module = stack.module(cfg).to(device)
+    batch_size = args.batch or sizes.batch
+    # AV2's portrait front camera at the paper's 0.5; the tiny world's, unscaled
+    front_wh, scale = ((97, 128), 1.0) if args.tiny else ((1550, 2048), 0.5)
+    rows = [row("train_te", "model", f"recipe={sizes.recipe} te=on", note=f"TE front image of {front_wh[0]}x"
+                f"{front_wh[1]} px, bev.weights=null (random ResNet weights for both branches)")]
+    try:
+        batch = te_batch(train_step.make_batch(module, batch_size, sizes.image_hw, 20, device), front_wh, scale,
+                         device)
+        seconds, peak = train_step.time_train_steps(module, batch, torch.bfloat16, sizes.steps, sizes.warmup, device)
+    except torch.cuda.OutOfMemoryError as err:
+        return [*rows, row("train_te", f"train step, batch {batch_size}", "OOM", status="fail",
+                           note=f"batch {batch_size} does not fit: {str(err)[:100]}")]
+    finite = all(bool(torch.isfinite(p).all()) for p in module.parameters())
+    memory_note = "max_memory_allocated" if device.type == "cuda" else "process max RSS"
+    calls, ops, blocking = step_syncs(module, batch, device)
+    rows.append(row("train_te", f"host syncs, one step at batch {batch_size}", f"{calls} calls / {ops} ops", "",
+                    "paper preset, batch 1, CPU: 30 calls / 5 ops (tests/lit/test_paper_preset.py)",
+                    note="HostSyncCounter; torch.cuda.set_sync_debug_mode warnings: "
+                         + ("n/a on CPU" if blocking is None else str(blocking))))
+    return [*rows,
+            row("train_te", f"train step, batch {batch_size}", 1000 * seconds, "ms",
+                status="pass" if finite else "fail",
+                note=f"{sizes.steps} steps after {sizes.warmup}; parameters finite: {finite}"),
+            row("train_te", f"train peak memory, batch {batch_size}", peak, "GiB",
+                reference="62.7 GiB modelled (paper, batch 8)", note=memory_note)]
+
+
 def bev_pool_section(args: argparse.Namespace, sizes: Sizes) -> list[dict[str, Any]]:
     """CSR voxel pooling against the naive scatter: agreement, forward + backward times, speed-up."""
     import torch
@@ -378,7 +468,8 @@ def ddp_section(args: argparse.Namespace, sizes: Sizes) -> list[dict[str, Any]]:
 
 
 SECTION_FUNCTIONS: dict[str, Callable[[argparse.Namespace, Sizes], list[dict[str, Any]]]] = {
-    "cuda": cuda_section, "train_ma": train_section, "train_bda": train_section, "bev_pool": bev_pool_section,
+    "cuda": cuda_section, "train_te": te_train_section, "train_ma": train_section, "train_bda": train_section,
+    "bev_pool": bev_pool_section,
     "evaluator": evaluator_section, "ddp": ddp_section}
 
 

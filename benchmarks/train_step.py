@@ -43,7 +43,7 @@ from omegaconf import OmegaConf
 
 from topomask.harness.resolvers import CONF_DIR
 from topomask.lit.factory import module_from_config
-from topomask.lit.optim import build_optimizer
+from topomask.lit.optim import build_optimizer, te_parameter_groups
 from topomask.model.bev.image_transform import to_unit_float
 from topomask.model.bev.presets import PRESETS, RING_CAMERAS
 from topomask.model.decoder import stack_predictions
@@ -119,10 +119,13 @@ def make_batch(module, batch_size: int, image_hw: tuple[int, int], lane_count: i
 
 def time_train_steps(module, batch: dict, dtype: torch.dtype | None, steps: int, warmup: int,
                      device: torch.device) -> tuple[float, float]:
-    """Seconds per AdamW step (forward, loss, backward, clip 35, step; autocast to ``dtype`` unless None) over
+    """Seconds per AdamW step (forward, loss, backward, clip 35, step, the TE branch's parameter groups included when
+    the module has one; autocast to ``dtype`` unless None) over
     ``steps`` steps after ``warmup`` untimed ones, and the peak memory in GiB of the timed steps (CUDA:
     ``torch.cuda.max_memory_allocated`` after a reset; CPU: the process's max RSS so far)."""
-    optimizer = build_optimizer(module.bev_encoder, module.decoder, module.optim)
+    te = getattr(module, "te_branch", None)
+    optimizer = build_optimizer(module.bev_encoder, module.decoder, module.optim,
+                                extra_groups=None if te is None else te_parameter_groups(te, module.optim.lr))
 
     def step() -> None:
         with torch.autocast(device.type, dtype=dtype or torch.float32, enabled=dtype is not None):
@@ -323,7 +326,9 @@ def profile_cell(spec: dict, args: argparse.Namespace) -> dict:
     batch = {"images": torch.rand(args.batch or 2, len(RING_CAMERAS), 3, *args.image_hw),
              "intrinsics": intrinsics, "cam_to_ego": cam_to_ego, "lidar": lidar,
              "targets": [lanes(args.lanes, grid) for _ in range(args.batch or 2)]}
-    optimizer = build_optimizer(module.bev_encoder, module.decoder, module.optim)
+    te = getattr(module, "te_branch", None)
+    optimizer = build_optimizer(module.bev_encoder, module.decoder, module.optim,
+                                extra_groups=None if te is None else te_parameter_groups(te, module.optim.lr))
     dtype = PRECISIONS[spec["precision"]]
 
     def autocast():

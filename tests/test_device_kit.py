@@ -97,7 +97,8 @@ def test_the_kit_alone_runs_the_gpu_check_in_an_image_like_interpreter(tmp_path:
                            text=True, timeout=900)
     assert check.returncode == 0, check.stdout[-4000:] + check.stderr[-3000:]
     rows = list(csv.DictReader(out.open()))
-    assert {r["section"] for r in rows} == {"cuda", "train_ma", "train_bda", "bev_pool", "evaluator", "ddp"}
+    assert {r["section"] for r in rows} == {"cuda", "train_te", "train_ma", "train_bda", "bev_pool", "evaluator",
+                                            "ddp"}
     assert all(r["status"] in ("pass", "info") for r in rows)
     where = subprocess.run([str(python), "-c", "import topomask, hydra; print(topomask.__file__, hydra.__file__)"],
                            env=env, capture_output=True, text=True, check=True).stdout.split()

@@ -27,7 +27,7 @@ from topomask.harness.tasks import ATTEMPTS_FILE, global_rank
 
 REPO = Path(__file__).resolve().parents[1]
 SCRIPT = REPO / "benchmarks" / "gpu_check.py"
-SECTIONS = {"cuda", "train_ma", "train_bda", "bev_pool", "evaluator", "ddp"}
+SECTIONS = {"cuda", "train_te", "train_ma", "train_bda", "bev_pool", "evaluator", "ddp"}
 
 
 def run_check(*args: str, timeout: float = 900) -> subprocess.CompletedProcess:
@@ -76,6 +76,8 @@ def test_cpu_fallback_runs_every_section_and_passes(tmp_path: Path) -> None:
         assert step["status"] == "pass" and float(step["value"]) > 0
         decoder = value(rows, f"train_{attention}", "decoder forward")
         assert float(decoder["value"]) > 0 and reference in decoder["reference"]
+    te_step = value(rows, "train_te", "train step, batch 1")
+    assert te_step["status"] == "pass" and float(te_step["value"]) > 0
     assert value(rows, "bev_pool", "csr vs naive max rel. difference")["status"] == "pass"
     assert value(rows, "evaluator", "metrics in [0, 1], second run identical")["status"] == "pass"
     assert value(rows, "ddp", "rank > 0 processes seen")["value"] == "1"
