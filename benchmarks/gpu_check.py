@@ -215,25 +215,27 @@ def time_decoder(decoder: Any, pyramid: list[Any], repeats: int, backward: bool)
     return float(sorted(times[1:])[len(times[1:]) // 2]), peak
 
 
-def train_rows(section: str, module: Any, sizes: Sizes, batch_size: int, device: Any) -> list[dict[str, Any]]:
-    """bf16 training-step rows at ``batch_size``; raises ``torch.cuda.OutOfMemoryError`` as is."""
+def train_rows(section: str, module: Any, sizes: Sizes, batch: dict[str, Any], device: Any,
+               memory_reference: str = "") -> list[dict[str, Any]]:
+    """bf16 training-step rows on ``batch``; raises ``torch.cuda.OutOfMemoryError`` as is."""
     import torch
 
     import train_step
 
-    batch = train_step.make_batch(module, batch_size, sizes.image_hw, 20, device)
+    batch_size = len(batch["targets"])
     seconds, peak = train_step.time_train_steps(module, batch, torch.bfloat16, sizes.steps, sizes.warmup, device)
     finite = all(bool(torch.isfinite(p).all()) for p in module.parameters())
     memory_note = "max_memory_allocated" if device.type == "cuda" else "process max RSS"
     return [row(section, f"train step, batch {batch_size}", 1000 * seconds, "ms", status="pass" if finite else "fail",
                 note=f"{sizes.steps} steps after {sizes.warmup}; parameters finite: {finite}"),
-            row(section, f"train peak memory, batch {batch_size}", peak, "GiB", note=memory_note)]
+            row(section, f"train peak memory, batch {batch_size}", peak, "GiB", memory_reference, note=memory_note)]
 
 
 def train_section(args: argparse.Namespace, sizes: Sizes) -> list[dict[str, Any]]:
     """Training step, then decoder-only latency / memory, of one attention kind (see the module docstring)."""
     import torch
 
+    import train_step
     from topomask.harness import stack
 
     attention = args.worker.removeprefix("train_")
@@ -247,7 +249,8 @@ def train_section(args: argparse.Namespace, sizes: Sizes) -> list[dict[str, Any]
     batch_size = args.batch or sizes.batch
     while True:  # on OOM: a fail row, then half the batch (the failed step's tensors are freed with its traceback)
         try:
-            rows += train_rows(section, module, sizes, batch_size, device)
+            rows += train_rows(section, module, sizes, train_step.make_batch(module, batch_size, sizes.image_hw, 20,
+                                                                             device), device)
             break
         except torch.cuda.OutOfMemoryError as err:
             rows.append(row(section, f"train step, batch {batch_size}", "OOM", status="fail", note=str(err)[:120]))
@@ -343,23 +346,16 @@ def te_train_section(args: argparse.Namespace, sizes: Sizes) -> list[dict[str, A
     try:
         batch = te_batch(train_step.make_batch(module, batch_size, sizes.image_hw, 20, device), front_wh, scale,
                          device)
-        seconds, peak = train_step.time_train_steps(module, batch, torch.bfloat16, sizes.steps, sizes.warmup, device)
+        step_rows = train_rows("train_te", module, sizes, batch, device, "62.7 GiB modelled (paper, batch 8)")
     except torch.cuda.OutOfMemoryError as err:
         return [*rows, row("train_te", f"train step, batch {batch_size}", "OOM", status="fail",
                            note=f"batch {batch_size} does not fit: {str(err)[:100]}")]
-    finite = all(bool(torch.isfinite(p).all()) for p in module.parameters())
-    memory_note = "max_memory_allocated" if device.type == "cuda" else "process max RSS"
     calls, ops, blocking = step_syncs(module, batch, device)
     rows.append(row("train_te", f"host syncs, one step at batch {batch_size}", f"{calls} calls / {ops} ops", "",
                     "paper preset, batch 1, CPU: 30 calls / 5 ops (tests/lit/test_paper_preset.py)",
                     note="HostSyncCounter; torch.cuda.set_sync_debug_mode warnings: "
                          + ("n/a on CPU" if blocking is None else str(blocking))))
-    return [*rows,
-            row("train_te", f"train step, batch {batch_size}", 1000 * seconds, "ms",
-                status="pass" if finite else "fail",
-                note=f"{sizes.steps} steps after {sizes.warmup}; parameters finite: {finite}"),
-            row("train_te", f"train peak memory, batch {batch_size}", peak, "GiB",
-                reference="62.7 GiB modelled (paper, batch 8)", note=memory_note)]
+    return [*rows, *step_rows]
 
 
 def bev_pool_section(args: argparse.Namespace, sizes: Sizes) -> list[dict[str, Any]]:

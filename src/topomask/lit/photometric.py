@@ -97,7 +97,7 @@ class PhotometricAugment:
 
     def draws(self, cameras: int, rng: np.random.Generator) -> np.ndarray:
         """``(cameras, 8)`` float32: the draws of each camera in encoder order, one after the other from ``rng``."""
-        return np.stack([self.draw(rng) for _ in range(cameras)]) if cameras else np.zeros((0, 8), np.float32)
+        return np.array([self.draw(rng) for _ in range(cameras)], dtype=np.float32).reshape(cameras, len(DRAW_FIELDS))
 
 
 def distort_numpy(image: np.ndarray, draw: np.ndarray) -> np.ndarray:
