@@ -49,6 +49,26 @@ def _release(work: Path, frames_per_segment: int) -> Path:
     return root
 
 
+def training_dataset(work: Path, frames_per_segment: int) -> tuple[Any, Any]:
+    """``(job config, training dataset)`` of ``recipe=paper data=openlane_v2 te=on bev.weights=null`` (batch 1) on
+    the miniature release under ``work/release`` (written if absent), prepared and set up as a training job does."""
+    from topomask.harness.pipeline import builder
+    from topomask.harness.sweeps import compose_cell, composer
+    from topomask.harness.tasks import prepare
+
+    work.mkdir(parents=True, exist_ok=True)
+    root = _release(work, frames_per_segment)
+    overrides = ["recipe=paper", "data=openlane_v2", f"data.root={root}", "bev.weights=null", "te=on",
+                 "trainer=cpu", "data.global_batch_size=1", f"paths.runs_dir={work / 'runs'}",
+                 f"paths.cache_dir={work / 'cache'}"]
+    with composer():
+        cfg = compose_cell(overrides).cfg
+    prepare(cfg, overrides)
+    datamodule = builder(cfg, "datamodule")(cfg)
+    datamodule.setup("fit")
+    return cfg, datamodule.datasets["train"]
+
+
 class FloatInWorker:
     """The dataset as it was: the sample's distortion and ``/ 255`` applied in the worker, float32 images shipped."""
 
@@ -83,7 +103,7 @@ def _tensor_bytes(value: Any) -> int:
     return sum(_tensor_bytes(v) for v in getattr(value, "__dict__", {}).values())
 
 
-def _worker_rate(dataset: Any, samples: int, seed: int) -> tuple[float, int, list[dict[str, Any]]]:
+def worker_rate(dataset: Any, samples: int, seed: int) -> tuple[float, int, list[dict[str, Any]]]:
     """``(samples per second, tensor bytes of one sample, the samples)`` through a one-worker DataLoader over
     ``samples + 1`` samples of one epoch (the first, which includes the worker's start, is not timed)."""
     import torch
@@ -132,30 +152,16 @@ def main() -> int:
     parser.add_argument("--mfu", type=float, default=0.4, help="fraction of the bf16 peak a step reaches")
     parser.add_argument("--skip-flops", action="store_true", help="no FLOP count (the rate one H100 needs)")
     args = parser.parse_args()
-    args.work.mkdir(parents=True, exist_ok=True)
-    root = _release(args.work, args.frames_per_segment)
-
     import torch
 
     from topomask.harness.machine import cpu_kind
-    from topomask.harness.pipeline import builder
-    from topomask.harness.sweeps import compose_cell, composer
-    from topomask.harness.tasks import prepare
     from topomask.lit.datamodule import collate
     from topomask.lit.photometric import augment_batch
 
     torch.set_num_threads(1)
-    overrides = ["recipe=paper", "data=openlane_v2", f"data.root={root}", "bev.weights=null", "te=on",
-                 "trainer=cpu", "data.global_batch_size=1", f"paths.runs_dir={args.work / 'runs'}",
-                 f"paths.cache_dir={args.work / 'cache'}"]
-    with composer():
-        cfg = compose_cell(overrides).cfg
-    prepare(cfg, overrides)
-    datamodule = builder(cfg, "datamodule")(cfg)
-    datamodule.setup("fit")
-    train = datamodule.datasets["train"]
-    before_rate, before_bytes, _ = _worker_rate(FloatInWorker(train), args.samples, seed=0)
-    ours_rate, ours_bytes, ours_samples = _worker_rate(train, args.samples, seed=0)
+    cfg, train = training_dataset(args.work, args.frames_per_segment)
+    before_rate, before_bytes, _ = worker_rate(FloatInWorker(train), args.samples, seed=0)
+    ours_rate, ours_bytes, ours_samples = worker_rate(train, args.samples, seed=0)
     start = time.perf_counter()
     for sample in ours_samples[: args.samples]:
         augment_batch(collate([sample]))

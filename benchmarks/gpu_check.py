@@ -9,10 +9,21 @@ within ``--budget`` seconds (default 300; a section the budget no longer covers 
 informative first:
 
 * ``cuda``: torch / CUDA versions, the device, and a bf16 matrix product checked against fp32.
-* ``train_te``: the same with the traffic-element branch on (``te=on``: the paper preset's second ResNet-50 and its
-  DAB-DETR on the 1550 x 2048 front camera at half size), one bf16 AdamW step at batch 8 beside the GPU memory
-  model's 62.7 GiB; an OOM is a failed row that names the batch, with no smaller batch after it. Then the host syncs
-  of one step: :class:`topomask.lit.host_syncs.HostSyncCounter` and, on CUDA, ``torch.cuda.set_sync_debug_mode``.
+* ``train_te``: the model built as for ``train_ma`` (below) with the traffic-element branch on (``te=on``: the
+  paper preset's second ResNet-50 and its DAB-DETR on the 1550 x 2048 front camera at half size), one bf16 AdamW
+  step at batch 8 beside the GPU memory model's 62.7 GiB; an OOM is a failed row that names the batch, with no
+  smaller batch after it. Then the host syncs of one step: :class:`topomask.lit.host_syncs.HostSyncCounter` and, on
+  CUDA, ``torch.cuda.set_sync_debug_mode``.
+* ``data_path``: one loader worker on the ``recipe=paper data=openlane_v2 te=on`` training set of a miniature
+  release at the real AV2 image sizes (``benchmarks/data_path.py``): samples a second and bytes a sample, the
+  photometric distortion where the batch lands; then, beside ``train_te``'s measured step, the samples a second the
+  step consumes and the workers a rank needs to keep up.
+* ``eval_cache``: the raw-output cache the eval reads: one batch of ``predict_step`` on the device through the cache
+  writer (ms and bytes a frame; random weights give the dense bound), and paper-shape frames at a trained model's
+  density against the 2 MiB a frame budget.
+* ``pool_table``: the BEV encoder's pooling table of one sample, built on the host in one thread as a loader worker
+  builds it, its size and pinned copy to the device, and built on the device as the encoder's cache does on a miss;
+  the two must agree.
 * ``train_ma`` / ``train_bda``: the model built through the harness's own builder
   (:func:`topomask.harness.stack.module` on a Hydra compose of ``recipe=paper attention=<ma|bda> sensor=camera
   bev.weights=null``, so it follows the presets; ``--tiny``: ``recipe=tiny``). The ResNet starts from random
@@ -85,7 +96,8 @@ def _import_path() -> list[str]:
 
 EXTRA_PATH = _import_path()
 sys.path[:0] = EXTRA_PATH
-SECTIONS = ("cuda", "train_te", "train_ma", "train_bda", "bev_pool", "evaluator", "ddp")
+SECTIONS = ("cuda", "train_te", "data_path", "eval_cache", "pool_table", "train_ma", "train_bda", "bev_pool",
+            "evaluator", "ddp")
 #: TopoBDA's decoder latency (ms) and memory (GB) per attention kind, measured on an A6000
 TOPOBDA_DECODER = {"bda": (18.5, 1.5), "ma": (24.8, 5.1)}
 ROWS_TAG = "GPU_CHECK_ROWS "
@@ -105,12 +117,14 @@ class Sizes:
     bev_size: str
     bev_repeats: int
     eval_frames: int
+    cache_frames: int
+    data_samples: int
 
 
 FULL = Sizes("paper", 8, (736, 1024), steps=3, warmup=2, decoder_repeats=10, bev_size="paper", bev_repeats=5,
-             eval_frames=200)
+             eval_frames=200, cache_frames=64, data_samples=12)
 TINY = Sizes("tiny", 1, (96, 128), steps=1, warmup=0, decoder_repeats=1, bev_size="tiny", bev_repeats=1,
-             eval_frames=4)
+             eval_frames=4, cache_frames=4, data_samples=2)
 
 
 def row(section: str, metric: str, value: Any, unit: str = "", reference: str = "", status: str = "info",
@@ -386,6 +400,152 @@ def bev_pool_section(args: argparse.Namespace, sizes: Sizes) -> list[dict[str, A
     return rows
 
 
+def best_of(call: Callable[[], Any], repeats: int, device: Any) -> tuple[float, Any]:
+    """``(fastest wall seconds of `repeats` calls of `call`, synchronised on `device`, its last result)``."""
+    times, result = [], None
+    for _ in range(repeats):
+        sync(device)
+        start = time.perf_counter()
+        result = call()
+        sync(device)
+        times.append(time.perf_counter() - start)
+    return min(times), result
+
+
+def pool_table_section(args: argparse.Namespace, sizes: Sizes) -> list[dict[str, Any]]:
+    """The BEV encoder's pooling table of one sample at the preset's sizes (:func:`bev_speed.problem`: seven
+    cameras, the paper's depth bins and grid): built on the host in one thread, as a loader worker builds it
+    (``data.pooling_tables: loader``), its bytes and its pinned, non-blocking copy to the device; then built on the
+    device, as the encoder's table cache does on a miss (``data.pooling_tables: model``). The two must put the same
+    number of lift samples in every voxel."""
+    import torch
+
+    import bev_speed
+    from topomask.model.bev import build_pooling_table
+
+    device, host = torch.device(args.device), torch.device("cpu")
+    p = bev_speed.problem(sizes.bev_size, host)
+    sizes_of = (p["image_hw"], p["feature_hw"])
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    host_s, table = best_of(lambda: build_pooling_table(p["K"], p["E"], *sizes_of, p["depths"], p["grid"]),
+                            sizes.bev_repeats, host)
+    torch.set_num_threads(threads)
+    pinned = table.pin_memory() if device.type == "cuda" else table
+    copy_s, _ = best_of(lambda: pinned.to(device, non_blocking=True), sizes.bev_repeats, device)
+    K, E, depths = (p[k].to(device) for k in ("K", "E", "depths"))
+    device_s, on_device = best_of(lambda: build_pooling_table(K, E, *sizes_of, depths, p["grid"]), sizes.bev_repeats,
+                                  device)
+    per_voxel = [torch.diff(t.voxel_ptr.to(host, torch.int64)) for t in (table, on_device)]
+    moved = int((per_voxel[0] - per_voxel[1]).abs().sum()) / max(table.num_samples, 1)
+    what = (f"{sizes.bev_size} size, 7 cameras ({p['source']}), {p['image_hw'][1]}x{p['image_hw'][0]} px input, "
+            f"{table.num_depth} depth bins, {table.num_samples:,} lift samples; best of {sizes.bev_repeats}")
+    return [row("pool_table", "host build, 1 thread", 1000 * host_s, "ms",
+                "paper: 121 ms on a 2-core AMD EPYC; a worker has 111 ms a sample at 9 samples/s",
+                note=what),
+            row("pool_table", "table size", table.nbytes() / 2**20, "MiB", "9-12 MiB (paper; docs/cluster.md)",
+                note="index tensors, int32"),
+            row("pool_table", "pinned copy to the device", 1000 * copy_s, "ms",
+                note="non_blocking, as Lightning moves a batch" if device.type == "cuda" else "n/a on CPU: no copy"),
+            row("pool_table", "device build (a cache miss)", 1000 * device_s, "ms", note=f"on {device}"),
+            row("pool_table", "device vs host: samples in another voxel", moved, "fraction",
+                status="pass" if moved <= 1e-4 else "fail",
+                note=f"{on_device.num_samples:,} vs {table.num_samples:,} samples; bound 1e-4")]
+
+
+def eval_cache_section(args: argparse.Namespace, sizes: Sizes) -> list[dict[str, Any]]:
+    """The raw-output cache the eval reads (:mod:`topomask.harness.raw_cache`): one batch of the recipe's
+    ``predict_step`` on the device through the :class:`FrameWriter` (device-to-host copy and packing, ms and bytes a
+    frame; random weights put every pixel above ``min_prob``, so this is the dense bound), then frames of the
+    paper's shapes at a trained model's density (``benchmarks/raw_cache_budget.py``: 8.6 % of query pixels at
+    p >= 0.01, the densest trained CPU-recipe val frame) against the 2 MiB a frame budget."""
+    import numpy as np
+    import torch
+
+    import raw_cache_budget
+    import train_step
+    from topomask.harness import stack
+    from topomask.harness.raw_cache import write_cache
+    from topomask.raster.grid import BevGrid
+
+    device = torch.device(args.device)
+    torch.manual_seed(0)
+    module = stack.module(compose_config(sizes.recipe, "bda")).to(device).eval()
+    batch_size = args.batch or sizes.batch
+    batch = train_step.make_batch(module, batch_size, sizes.image_hw, 20, device)
+    batch["keys"] = [("gpu_check", str(i)) for i in range(batch_size)]
+    with torch.inference_mode(), torch.autocast(device.type, dtype=torch.bfloat16):
+        predict_s, prediction = best_of(lambda: module.predict_step(batch, 0), 1, device)
+    with tempfile.TemporaryDirectory(prefix="gpu_check_cache_") as tmp:
+        start = time.perf_counter()
+        write_cache(Path(tmp) / "predicted.frames", lambda writer: writer.add_batch(prediction))
+        write_s = time.perf_counter() - start
+        dense = (Path(tmp) / "predicted.frames").stat().st_size / batch_size
+        rng, grid, frames = np.random.default_rng(0), BevGrid.paper(), sizes.cache_frames
+        pool = [raw_cache_budget.paper_frame(rng, 100, grid, 0.086) for _ in range(min(frames, 4))]
+        path = Path(tmp) / "trained_density.frames"
+        write_cache(path, lambda writer: writer.add_batch({i: pool[i % len(pool)] for i in range(frames)}))
+        sparse = path.stat().st_size / frames
+    queries = prediction[batch["keys"][0]]["masks"].shape
+    return [row("eval_cache", "predict_step, one batch", 1000 * predict_s / batch_size, "ms/frame",
+                note=f"batch {batch_size}, bf16, inference_mode; masks {tuple(queries)} a frame"),
+            row("eval_cache", "cache write (copy to host + pack)", 1000 * write_s / batch_size, "ms/frame"),
+            row("eval_cache", "bytes a predicted frame, random weights", dense / 2**20, "MiB",
+                note="dense bound: an untrained model's masks are ~0.5 everywhere"),
+            row("eval_cache", "bytes a frame at a trained model's density", sparse / 2**20, "MiB", "2 MiB budget",
+                status="pass" if sparse <= 2 * 2**20 else "fail",
+                note=f"{frames} frames of 100 queries x {grid.height} x {grid.width}, 8.6 % of pixels >= 0.01")]
+
+
+def data_path_section(args: argparse.Namespace, sizes: Sizes) -> list[dict[str, Any]]:
+    """One loader worker on the training set of ``recipe=paper data=openlane_v2 te=on`` at real AV2 image sizes
+    (``benchmarks/data_path.py``: a miniature release, seven ring cameras decoded and pre-processed, the TE front
+    image, the loader's pooling tables, targets): samples a second and bytes a sample; then the photometric
+    distortion on the device where the batch lands (``OpenLaneV2DataModule.on_after_batch_transfer``). The driver
+    sets the rate beside ``train_te``'s measured step (:func:`feed_rows`)."""
+    import torch
+
+    import data_path
+    from topomask.lit.datamodule import collate
+    from topomask.lit.photometric import augment_batch
+
+    device = torch.device(args.device)
+    samples = sizes.data_samples
+    with tempfile.TemporaryDirectory(prefix="gpu_check_data_") as tmp:
+        torch.set_num_threads(1)
+        cfg, train = data_path.training_dataset(Path(tmp), frames_per_segment=samples // 2 + 1)
+        rate, nbytes, got = data_path.worker_rate(train, samples, seed=0)
+    batches = [{k: v.to(device) if isinstance(v, torch.Tensor) else v for k, v in collate([s]).items()}
+               for s in got[:samples]]
+    augment_batch(batches[0])  # warm-up
+    distort_s, _ = best_of(lambda: [augment_batch(b) for b in batches], 1, device)
+    workers = int(cfg.data.num_workers)
+    return [row("data_path", "samples/s, one worker", rate, "1/s", note=f"{samples} samples after the first, "
+                f"{os.cpu_count()} CPUs here; data.num_workers {workers} a rank"),
+            row("data_path", "bytes a sample", nbytes / 2**20, "MiB", "17.4 MiB (uint8 images + draws)"),
+            row("data_path", "photometric distortion where the batch lands", 1000 * distort_s / samples, "ms/sample",
+                note=f"on {device}")]
+
+
+def feed_rows(rows: list[dict[str, Any]], tiny: bool) -> list[dict[str, Any]]:
+    """The data path beside the step: the samples a second ``train_te``'s measured step consumes and the loader
+    workers a rank needs to make them at ``data_path``'s per-worker rate (``[]`` unless both sections passed).
+    With ``tiny`` the step is the tiny recipe's and the data path the paper's: a check of the plumbing only."""
+    step = [r for r in rows if r["section"] == "train_te" and r["metric"].startswith("train step, batch ")
+            and r["status"] == "pass"]
+    worker = [r for r in rows if r["section"] == "data_path" and r["metric"] == "samples/s, one worker"]
+    if not step or not worker:
+        return []
+    batch = int(step[0]["metric"].rsplit(" ", 1)[1])
+    consumed = batch / (float(step[0]["value"]) / 1000)
+    needed = consumed / float(worker[0]["value"])
+    return [row("data_path", "samples/s the train_te step consumes", consumed, "1/s",
+                "54.2 modelled (one H100 at 40 % of bf16 peak, docs/measurements/data-path.md)",
+                note=f"batch {batch} over its measured step" + ("; --tiny: the tiny recipe's step" if tiny else "")),
+            row("data_path", "workers a rank to keep up", math.ceil(needed), "",
+                "data.num_workers: 6 (paper preset)", note=f"{needed:.1f} at one worker's measured rate")]
+
+
 def evaluator_section(args: argparse.Namespace, sizes: Sizes) -> list[dict[str, Any]]:
     """The OpenLane-V2 evaluator on a synthetic Subset-A-like case: metrics in [0, 1], repeatable, ms / frame."""
     import evaluate_speed
@@ -464,9 +624,9 @@ def ddp_section(args: argparse.Namespace, sizes: Sizes) -> list[dict[str, Any]]:
 
 
 SECTION_FUNCTIONS: dict[str, Callable[[argparse.Namespace, Sizes], list[dict[str, Any]]]] = {
-    "cuda": cuda_section, "train_te": te_train_section, "train_ma": train_section, "train_bda": train_section,
-    "bev_pool": bev_pool_section,
-    "evaluator": evaluator_section, "ddp": ddp_section}
+    "cuda": cuda_section, "train_te": te_train_section, "data_path": data_path_section,
+    "eval_cache": eval_cache_section, "pool_table": pool_table_section, "train_ma": train_section,
+    "train_bda": train_section, "bev_pool": bev_pool_section, "evaluator": evaluator_section, "ddp": ddp_section}
 
 
 # ---------------------------------------------------------------------------------------------------- driver
@@ -590,6 +750,8 @@ def main(argv: list[str] | None = None) -> int:
     for section in args.sections:
         left = args.budget - (time.perf_counter() - start)
         section_rows = run_section(section, args, min(args.timeout, left))
+        if section == "data_path":
+            section_rows += feed_rows([*rows, *section_rows], args.tiny)
         rows += section_rows
         print(render(table(section_rows)) + "\n", flush=True)
         if args.out is not None:  # what is measured so far survives a kill

@@ -1,12 +1,13 @@
-"""``benchmarks/gpu_check.py``: its CPU fallback (``--device cpu --tiny``) runs every section of the GPU check
-end to end, so the one-shot script cannot rot while no GPU is lent; plus its failure paths (a missing device, a
-section timeout) and the rank-write audit its DDP smoke relies on.
+"""``benchmarks/gpu_check.py``: its failure paths (a killed run, a missing device, a section timeout, bad arguments)
+and the rank-write audit its DDP smoke relies on. What its CPU fallback (``--device cpu --tiny``) must show is
+:func:`tests.gpu_check_table.assert_cpu_table`, asserted on the table of the suite's one full run of it,
+``tests/test_device_kit.py``'s rehearsal from the device kit, so the one-shot script cannot rot while no GPU is lent.
 
-The CPU fallback's ``ddp`` section is also the suite's one real DDP run (issue 13): ``python -m topomask.run
-trainer=ddp trainer.accelerator=cpu trainer.devices=2`` on topomask's own stack (tiny synthetic world, gloo, 2
-steps) trains in two processes and leaves one record, written by rank 0, that states the global batch; rank 1
-writes nothing under the run's runs folder or data cache. The section's folder is kept (``--ddp-work``) so that
-the test reads the record itself."""
+That run's ``ddp`` section is also the suite's one real DDP run: ``python -m topomask.run trainer=ddp
+trainer.accelerator=cpu trainer.devices=2`` on topomask's own stack (tiny synthetic world, gloo, 2 steps) trains in
+two processes and leaves one record, written by rank 0, that states the global batch; rank 1 writes nothing under
+the run's runs folder or data cache. The section's folder is kept (``--ddp-work``) so that the test reads the
+record itself."""
 
 from __future__ import annotations
 
@@ -21,23 +22,16 @@ from pathlib import Path
 
 import pytest
 
-from topomask.harness.raw_cache import RAW_DIR
-from topomask.harness.records import RECORD_FILE
-from topomask.harness.tasks import ATTEMPTS_FILE, global_rank
+from tests.gpu_check_table import value
+from topomask.harness.tasks import global_rank
 
 REPO = Path(__file__).resolve().parents[1]
 SCRIPT = REPO / "benchmarks" / "gpu_check.py"
-SECTIONS = {"cuda", "train_te", "train_ma", "train_bda", "bev_pool", "evaluator", "ddp"}
 
 
 def run_check(*args: str, timeout: float = 900) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, str(SCRIPT), *args], cwd=REPO, capture_output=True, text=True,
                           timeout=timeout)
-
-
-def value(rows: list[dict], section: str, metric: str) -> dict:
-    (match,) = [r for r in rows if r["section"] == section and r["metric"] == metric]
-    return match
 
 
 @pytest.mark.slow
@@ -60,46 +54,6 @@ def test_a_check_killed_half_way_keeps_its_finished_sections_in_out(tmp_path: Pa
     rows = list(csv.DictReader(out.open()))
     assert rows and {r["section"] for r in rows} == {"cuda"}, rows
     assert "section wall time" in printed  # the section's rows were printed as it ended
-
-
-@pytest.mark.slow
-def test_cpu_fallback_runs_every_section_and_passes(tmp_path: Path) -> None:
-    out, ddp = tmp_path / "table.json", tmp_path / "ddp"
-    proc = run_check("--device", "cpu", "--tiny", "--timeout", "400", "--out", str(out), "--ddp-work", str(ddp))
-    assert proc.returncode == 0, f"stdout:\n{proc.stdout[-5000:]}\nstderr:\n{proc.stderr[-3000:]}"
-    assert "gpu_check: 0 failed" in proc.stdout and "bev.weights=null" in proc.stdout
-    rows = json.loads(out.read_text())
-    assert {r["section"] for r in rows} == SECTIONS
-    assert all(r["status"] in ("pass", "info") for r in rows)
-    for attention, reference in (("ma", "24.8 ms"), ("bda", "18.5 ms")):
-        step = value(rows, f"train_{attention}", "train step, batch 1")
-        assert step["status"] == "pass" and float(step["value"]) > 0
-        decoder = value(rows, f"train_{attention}", "decoder forward")
-        assert float(decoder["value"]) > 0 and reference in decoder["reference"]
-    te_step = value(rows, "train_te", "train step, batch 1")
-    assert te_step["status"] == "pass" and float(te_step["value"]) > 0
-    assert value(rows, "bev_pool", "csr vs naive max rel. difference")["status"] == "pass"
-    assert value(rows, "evaluator", "metrics in [0, 1], second run identical")["status"] == "pass"
-    assert value(rows, "ddp", "rank > 0 processes seen")["value"] == "1"
-    assert value(rows, "ddp", "files rank > 0 wrote under runs/ or cache/")["value"] == "0"
-    assert value(rows, "ddp", "attempts / records / steps")["value"] == "[1] / 1 / [2]"
-    assert_one_ddp_record_from_rank_zero(ddp / "runs")
-
-
-def assert_one_ddp_record_from_rank_zero(runs: Path) -> None:
-    """The 2-rank run's folder: one training with one attempt, its record (2 steps, the DDP trainer, the global
-    batch split over 2 processes), its raw outputs and one eval record, and one prepare record."""
-    (job,) = runs.glob("train/*")
-    (attempts,) = [json.loads(p.read_text()) for p in runs.rglob(ATTEMPTS_FILE)]
-    assert len(attempts) == 1
-    record = json.loads((job / RECORD_FILE).read_text())
-    assert (record["kind"], record["steps"]) == ("train", 2)
-    trainer = record["config"]["trainer"]
-    assert (trainer["strategy"], trainer["devices"], trainer["accelerator"]) == ("ddp", 2, "cpu")
-    global_batch = record["config"]["data"]["global_batch_size"]
-    assert record["extra"]["batch"] == {"global": global_batch, "per_process": global_batch // 2, "processes": 2}
-    assert (job / RAW_DIR).is_dir() and len(list(job.glob(f"eval/*/{RECORD_FILE}"))) == 1
-    assert len(list(runs.glob(f"prepare/*/{RECORD_FILE}"))) == 1
 
 
 def test_missing_device_fails_the_run(tmp_path: Path) -> None:

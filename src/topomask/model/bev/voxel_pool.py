@@ -163,9 +163,10 @@ class PoolingTableBuilder:
     """Builds a sample's :class:`PoolingTable` on the host, in a DataLoader worker, for the BEV encoder whose depth
     bins, grid and lift stride it carries (:meth:`topomask.model.bev.BevEncoder.table_builder`).
 
-    At the paper preset a table is ~9-12 MiB and takes ~0.2 s of one core to build (7 cameras at 1024 x 736, 58
-    depth bins); about 700 rigs (one per training log) in shuffled order would thrash any device cache of a few
-    dozen, each miss a float64 build and a blocking ``nonzero`` on the GPU, while holding them all is ~8 GiB.
+    At the paper preset a table is ~9-12 MiB and takes ~0.12 s of one core to build (7 cameras at 1024 x 736, 58
+    depth bins; 121 ms on a 2-core AMD EPYC, ``benchmarks/gpu_check.py``'s ``pool_table``); about 700 rigs (one per
+    training log) in shuffled order would thrash any device cache of a few dozen, each miss a float64 build and a
+    blocking ``nonzero`` on the GPU, while holding them all is ~8 GiB.
     Built by the workers instead, a table travels with its batch (pinned, copied without blocking) and the
     encoder builds none.
     """
