@@ -1,7 +1,10 @@
-# MLflow (pip install mlflow). Parameters are logged as a flattened, filtered dict (MLflow limits
-# value length, Lightning#5892) and the resolved config is uploaded as an artifact.
+# MLflow (pip install -e '.[tracking]'): one run per training, continued by every attempt, and one nested run per
+# eval (topomask.harness.tracking). The store is MLflow's recommended SQLite backend under the runs folder, with the
+# artifacts beside it; MLFLOW_TRACKING_URI points elsewhere (a tracking server shared by a cluster's jobs).
+#   mlflow ui --backend-store-uri sqlite:///runs/mlflow.db
 mlflow:
   _target_: lightning.pytorch.loggers.MLFlowLogger
   experiment_name: topomask
   run_name: null       # filled by the task: <train hash>
-  tracking_uri: ${oc.env:MLFLOW_TRACKING_URI,file:${paths.runs_dir}/mlruns}
+  tracking_uri: ${oc.env:MLFLOW_TRACKING_URI,sqlite:///${paths.runs_dir}/mlflow.db}
+  artifact_location: ${paths.runs_dir}/mlartifacts

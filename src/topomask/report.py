@@ -8,6 +8,7 @@
     python -m topomask.report sweeps=split_wise --baselines # + empty / constant / retrieval baseline rows
     python -m topomask.report --findings conf/findings/cpu.yaml           # reports/cpu: tables, FINDINGS.md, manifest
     python -m topomask.report --findings conf/findings/cpu.yaml --status  # every cell of the findings sweeps
+    python -m topomask.report sweeps=threshold logger=mlflow  # + the report files as artifacts of run sweep:threshold
 
 Arguments with ``=`` are the same overrides the sweep was run with (``run``'s command line minus
 ``-m``), so the report finds exactly the jobs the sweep launched. Tables come from the records
@@ -38,6 +39,7 @@ from topomask.harness.tables import (
     quoted_values,
     row_texts,
 )
+from topomask.harness.tracking import log_sweep_report, tracker_nodes
 from topomask.harness.validate import ConfigError, group_options
 from topomask.io import write_bytes_atomic
 
@@ -211,9 +213,12 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"== {name}: {done}/{len(cells)} done")
                 print("\n".join(lines))
                 continue
+            cells = sweep_cells(name, overrides)
             paths = build_table(name, overrides, args.out or Path("reports"), args.allow_partial, args.figures,
-                                args.baselines)
+                                args.baselines, cells=cells)
             print(f"[topomask] {name}: " + " ".join(str(p) for p in paths.values()))
+            if cells and tracker_nodes(cells[0].cfg):  # logger=mlflow / tensorboard among the overrides
+                log_sweep_report(cells[0].cfg, name, overrides, paths, Path(cells[0].cfg.paths.runs_dir))
         except (MissingCellsError, ConfigError, ValueError) as err:
             print(f"[topomask] {name}: {err}", file=sys.stderr)
             failed += 1

@@ -97,21 +97,38 @@ def test_global_rank_from_the_environment(monkeypatch: pytest.MonkeyPatch, env: 
     assert global_rank() == rank
 
 
-@pytest.mark.parametrize("name", ["csv", "tensorboard", "mlflow"])
-def test_loggers_build_or_name_the_missing_package(name: str, tmp_path) -> None:
-    import importlib.util
+@pytest.mark.parametrize(("name", "version"), [("csv", "attempt_2"), ("tensorboard", "train"), ("mlflow", None)])
+def test_loggers_build_with_one_tracker_run_per_training(name: str, version: str | None, tmp_path: Path) -> None:
+    """CSV gets a folder per attempt; TensorBoard one folder for every attempt of a training; MLflow a run named
+    after the training hash, tagged with it (the tracking extra; the README's install line has it)."""
+    from topomask.harness.lightning_setup import build_loggers
+
+    if name != "csv":
+        pytest.importorskip(name, reason="the tracking extra: pip install -e '.[tracking]'")
+    (logger,) = build_loggers(_hydra_cfg(f"logger={name}"), tmp_path, attempt=2, run_name="abc")
+    if version is None:
+        assert logger._run_name == "abc" and logger.tags == {"topomask.train_hash": tmp_path.name}
+    else:
+        assert logger.version == version and str(tmp_path / "logs") in logger.save_dir
+
+
+@pytest.mark.parametrize("name", ["tensorboard", "mlflow"])
+def test_a_missing_tracker_package_is_named_with_the_extra(name: str, tmp_path: Path,
+                                                           monkeypatch: pytest.MonkeyPatch) -> None:
+    import sys
+
+    import lightning.fabric.loggers.tensorboard as tensorboard_logger  # where the check lives
 
     from topomask.harness.lightning_setup import build_loggers
 
-    cfg = _hydra_cfg(f"logger={name}")
-    needs = {"csv": None, "tensorboard": "tensorboard", "mlflow": "mlflow"}[name]
-    if needs is None or importlib.util.find_spec(needs) is not None:
-        (logger,) = build_loggers(cfg, tmp_path, attempt=2, run_name="abc")
-        if name != "mlflow":
-            assert logger.version == "attempt_2" and str(tmp_path / "logs") in logger.save_dir
-        return
-    with pytest.raises(ImportError, match=rf"logger={name} needs an extra package \(pip install {name}\)"):
-        build_loggers(cfg, tmp_path, attempt=2, run_name="abc")
+    if name == "mlflow":
+        monkeypatch.setitem(sys.modules, "mlflow", None)  # `import mlflow...` now raises ImportError
+        monkeypatch.setitem(sys.modules, "mlflow.tracking", None)
+    else:
+        monkeypatch.setattr(tensorboard_logger, "_TENSORBOARD_AVAILABLE", False)
+        monkeypatch.setattr(tensorboard_logger, "_TENSORBOARDX_AVAILABLE", False)
+    with pytest.raises(ImportError, match=rf"logger={name} needs an extra package \(pip install -e '\.\[tracking\]'"):
+        build_loggers(_hydra_cfg(f"logger={name}"), tmp_path, attempt=1, run_name="abc")
 
 
 def test_submitit_sizes_memory_and_cpus_from_the_measured_rank_model() -> None:

@@ -44,18 +44,19 @@ def _files(root: Path) -> dict[str, tuple[int, int]]:
 @pytest.mark.parametrize("variable", list(RANK_ONE))
 def test_rank_one_trains_but_writes_no_record_attempt_or_data(tmp_path: Path, variable: str,
                                                              monkeypatch: pytest.MonkeyPatch) -> None:
-    """Rank 0 prepares; then rank 1 runs the training command: it trains (action ``trained (rank > 0: no
-    record)``) and leaves no train or eval record, no ``attempts.json``, no raw-output cache, no failure or
-    running marker, and the prepared data (records under ``runs/prepare``, everything under the cache) as it
-    found it. Rank 0's prepare runs the CLI in this process (no interpreter start-up); rank 1's training is a
-    process of its own, as Lightning reads the rank from the environment when it is imported."""
+    """Rank 0 prepares; then rank 1 runs the training command with every logger (CSV, MLflow, TensorBoard): it
+    trains (action ``trained (rank > 0: no record)``) and leaves no train or eval record, no ``attempts.json``, no
+    raw-output cache, no failure or running marker, no tracker store or log file, and the prepared data (records
+    under ``runs/prepare``, everything under the cache) as it found it. Rank 0's prepare runs the CLI in this
+    process (no interpreter start-up); rank 1's training is a process of its own, as Lightning reads the rank from
+    the environment when it is imported."""
     run_in_process(["task=prepare", *TOY], tmp_path, monkeypatch, env=_env(tmp_path, {}))
     runs, cache = tmp_path / "runs", tmp_path / "cache"
     (prepared,) = runs.glob(f"prepare/*/{RECORD_FILE}")
     before = {"prepare": _files(runs / "prepare"), "cache": _files(cache) if cache.is_dir() else {},
               "job summaries": sorted(runs.glob("hydra/**/job.json"))}
 
-    proc = run_cli(TOY, tmp_path, env=_env(tmp_path, RANK_ONE[variable]))
+    proc = run_cli([*TOY, "logger=[csv,mlflow,tensorboard]"], tmp_path, env=_env(tmp_path, RANK_ONE[variable]))
 
     assert "[topomask] trained (rank > 0: no record)" in proc.stdout, proc.stdout[-2000:]
     (train_job,) = runs.glob("train/*")
@@ -66,6 +67,9 @@ def test_rank_one_trains_but_writes_no_record_attempt_or_data(tmp_path: Path, va
     assert sorted(runs.glob("hydra/**/job.json")) == before["job summaries"]  # the job summary is rank 0's too
     assert _files(runs / "prepare") == before["prepare"]
     assert (_files(cache) if cache.is_dir() else {}) == before["cache"]
+    logged = [p for p in tmp_path.rglob("*") if p.is_file() and ("logs" in p.parts or "mlflow" in p.name
+                                                                 or "mlruns" in p.parts or "mlartifacts" in p.parts)]
+    assert not logged, logged  # no tracker store, run file, event file or CSV: rank 0 alone logs
 
 
 def test_rank_one_gives_up_when_rank_zeros_prepare_failed(

@@ -1,9 +1,9 @@
 """Lightning Trainer, callbacks and loggers built from the config for one training attempt.
 
 The ModelCheckpoint folder is pinned to ``<job>/checkpoints`` (otherwise Lightning derives it from
-the logger's auto-incremented version and ``last.ckpt`` is never found again, see
-``../shared/notes/harness-and-style.md`` §3.1). Each attempt gets its own logger version
-(``attempt_<n>``), because CSVLogger deletes ``metrics.csv`` in a reused folder (rf-detr#1321).
+the logger's auto-incremented version and ``last.ckpt`` is never found again). Each attempt gets its own CSV
+version (``attempt_<n>``), because CSVLogger deletes ``metrics.csv`` in a reused folder (rf-detr#1321); TensorBoard
+and MLflow keep one run per training (:mod:`topomask.harness.tracking`).
 """
 
 from __future__ import annotations
@@ -16,10 +16,17 @@ import lightning.pytorch as pl
 import torch
 from hydra.errors import InstantiationException
 from hydra.utils import instantiate
-from lightning.pytorch.callbacks import ProgressBar
-from omegaconf import DictConfig, OmegaConf
+from lightning.pytorch.callbacks import LearningRateMonitor, ProgressBar
+from omegaconf import DictConfig
 
 from topomask.harness.jobs import CHECKPOINT_DIR
+from topomask.harness.tracking import (
+    TRACKER_TARGETS,
+    log_training_params,
+    rank_zero,
+    remember_training_runs,
+    training_logger_kwargs,
+)
 
 
 def build_callbacks(cfg: DictConfig, job_dir: Path) -> list[pl.Callback]:
@@ -45,56 +52,43 @@ def build_callbacks(cfg: DictConfig, job_dir: Path) -> list[pl.Callback]:
 
 
 def build_loggers(cfg: DictConfig, job_dir: Path, attempt: int, run_name: str) -> list[Any]:
-    """Instantiate every ``cfg.logger`` entry under ``<job>/logs`` with version ``attempt_<n>``."""
+    """Instantiate every ``cfg.logger`` entry under ``<job>/logs`` (CSV: a version per attempt; TensorBoard and
+    MLflow: one run per training, continued by each attempt, :mod:`topomask.harness.tracking`; on rank 0 only)."""
     loggers = []
     for name, node in (cfg.get("logger") or {}).items():
         if node is None or "_target_" not in node:
             continue
-        kwargs: dict[str, Any] = {}
-        if "save_dir" in node:
-            kwargs["save_dir"] = str(job_dir / "logs")
-            kwargs["version"] = f"attempt_{attempt}"
-        if "run_name" in node:
-            kwargs["run_name"] = run_name
+        if node._target_ in TRACKER_TARGETS and not rank_zero():
+            continue  # MLflow's client opens (and creates) its store when built; Lightning logs on rank 0 only
         try:
-            logger = instantiate(node, **kwargs)
+            logger = instantiate(node, **training_logger_kwargs(name, node, job_dir, attempt, run_name))
         except (ImportError, InstantiationException) as err:
             cause = err.__cause__ or err
             if isinstance(cause, ImportError) or "available" in str(cause) or "install" in str(cause).lower():
-                raise ImportError(f"logger={name} needs an extra package (pip install {name}): {cause}") from err
+                raise ImportError(f"logger={name} needs an extra package (pip install -e '.[tracking]', or pip "
+                                  f"install {name}): {cause}") from err
             raise
         loggers.append(logger)
     return loggers
 
 
-def log_config(loggers: list[Any], cfg: DictConfig) -> None:
-    """Log a flattened, string-truncated hparam dict (MLflow limits value length, Lightning#5892)."""
-    flat = _flatten(OmegaConf.to_container(cfg, resolve=True))
-    params = {key: (str(value)[:250] if isinstance(value, (list, dict, str)) else value) for key, value in flat.items()}
-    for logger in loggers:
-        logger.log_hyperparams(params)
-
-
-def _flatten(node: Any, prefix: str = "") -> dict[str, Any]:
-    if isinstance(node, dict):
-        out: dict[str, Any] = {}
-        for key, value in node.items():
-            out.update(_flatten(value, f"{prefix}{key}."))
-        return out
-    return {prefix[:-1]: node}
-
-
-def build_trainer(cfg: DictConfig, job_dir: Path, attempt: int, run_name: str) -> pl.Trainer:
-    """The configured Trainer with pinned checkpoints, per-attempt loggers and ``default_root_dir=job_dir``."""
+def build_trainer(cfg: DictConfig, job_dir: Path, attempt: int, run_name: str,
+                  overrides: list[str] | None = None) -> pl.Trainer:
+    """The configured Trainer with pinned checkpoints, per-attempt loggers and ``default_root_dir=job_dir``; with a
+    logger, a :class:`LearningRateMonitor` (each parameter group's rate, every logged step) and the config, the
+    overrides and the training hash (``run_name``) as its parameters."""
     callbacks = build_callbacks(cfg, job_dir)
     loggers = build_loggers(cfg, job_dir, attempt, run_name)
+    if loggers:
+        callbacks.append(LearningRateMonitor(logging_interval="step"))
     if cfg.extras.get("torch_threads"):
         torch.set_num_threads(int(cfg.extras.torch_threads))
     trainer: pl.Trainer = instantiate(
         cfg.trainer, callbacks=callbacks, logger=loggers or False, default_root_dir=str(job_dir)
     )
     if loggers:
-        log_config(loggers, cfg)
+        remember_training_runs(loggers, job_dir)
+        log_training_params(loggers, cfg, overrides or [], run_name)
     return trainer
 
 

@@ -33,7 +33,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from tqdm.auto import tqdm
 
-from topomask.harness import raw_cache
+from topomask.harness import raw_cache, tracking
 from topomask.harness.batch import batch_facts
 from topomask.harness.hashing import eval_hash, train_hash
 from topomask.harness.jobs import (
@@ -173,8 +173,10 @@ def _next_attempt(job_dir: Path, resumed_from: int | None) -> int:
     return len(attempts)
 
 
-def fit(cfg: DictConfig, job_dir: Path) -> tuple[pl.LightningModule, pl.LightningDataModule, dict[str, Any]]:
-    """Fit the configured model in ``job_dir``, resuming from ``last.ckpt`` when present.
+def fit(cfg: DictConfig, job_dir: Path, overrides: list[str] | None = None
+        ) -> tuple[pl.LightningModule, pl.LightningDataModule, dict[str, Any]]:
+    """Fit the configured model in ``job_dir``, resuming from ``last.ckpt`` when present (``overrides``: the
+    invocation's, for the trackers' parameters).
 
     Returns the fitted module, the datamodule and facts for the record (resumed step, steps, timings: ``fit_s``
     wall and ``fit_cpu_s`` CPU seconds of this process, all its threads, of this attempt's fit).
@@ -185,7 +187,7 @@ def fit(cfg: DictConfig, job_dir: Path) -> tuple[pl.LightningModule, pl.Lightnin
     ckpt = last_checkpoint(job_dir)
     resumed_from = checkpoint_step(ckpt) if ckpt is not None else None
     attempt = _next_attempt(job_dir, resumed_from)
-    trainer = build_trainer(cfg, job_dir, attempt, run_name=job_dir.name)
+    trainer = build_trainer(cfg, job_dir, attempt, run_name=job_dir.name, overrides=overrides)
     if resumed_from is not None:
         print(f"[topomask] resuming {job_dir} from step {resumed_from} ({ckpt})")
     start, cpu_start = time.perf_counter(), time.process_time()
@@ -226,7 +228,7 @@ def train(cfg: DictConfig, overrides: list[str] | None = None) -> TaskResult:
 
     def work() -> TaskResult:
         start = time.perf_counter()
-        module, datamodule, facts = fit(cfg, job)
+        module, datamodule, facts = fit(cfg, job, overrides)
         if rank != 0:
             return TaskResult("trained (rank > 0: no record)", job, None, job)
         raw_key = data_key(cfg)
@@ -254,7 +256,7 @@ def train(cfg: DictConfig, overrides: list[str] | None = None) -> TaskResult:
                 "eval_record": str(evaluation.record_path),
             },
         )
-        write_record(job, record)
+        tracking.log_training_record(cfg, job, record, write_record(job, record))
         return TaskResult("trained", evaluation.record_path, evaluation.record, job)
 
     if rank != 0:
@@ -424,6 +426,7 @@ def _evaluate_raw(
         extra={"raw_cache_key": data_key(cfg), "trained_dir": str(trained_dir), **facts},
     )
     path = write_record(job, record)
+    tracking.log_eval_record(cfg, trained_dir, record, path, list(overrides or []))
     return TaskResult("evaluated", path, record, trained_dir)
 
 
