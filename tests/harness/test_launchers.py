@@ -112,6 +112,18 @@ def test_loggers_build_with_one_tracker_run_per_training(name: str, version: str
         assert logger.version == version and str(tmp_path / "logs") in logger.save_dir
 
 
+def test_a_corrupt_mlflow_run_file_fails_naming_it(tmp_path: Path) -> None:
+    """A resumed job reads its MLflow run id from ``<job>/logs/mlflow_run.json``; a file cut short fails at once,
+    naming the file and what to do, rather than starting a second run silently."""
+    pytest.importorskip("mlflow", reason="the tracking extra: pip install -e '.[tracking]'")
+    from topomask.harness.lightning_setup import build_loggers
+
+    (tmp_path / "logs").mkdir()
+    (tmp_path / "logs" / "mlflow_run.json").write_text('{"run_id": "ab')
+    with pytest.raises(ValueError, match=r"mlflow_run\.json: not a tracker run file .*Delete it"):
+        build_loggers(_hydra_cfg("logger=mlflow"), tmp_path, attempt=2, run_name="abc")
+
+
 @pytest.mark.parametrize("name", ["tensorboard", "mlflow"])
 def test_a_missing_tracker_package_is_named_with_the_extra(name: str, tmp_path: Path,
                                                            monkeypatch: pytest.MonkeyPatch) -> None:

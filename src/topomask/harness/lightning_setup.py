@@ -61,7 +61,7 @@ def build_loggers(cfg: DictConfig, job_dir: Path, attempt: int, run_name: str) -
         if node._target_ in TRACKER_TARGETS and not rank_zero():
             continue  # MLflow's client opens (and creates) its store when built; Lightning logs on rank 0 only
         try:
-            logger = instantiate(node, **training_logger_kwargs(name, node, job_dir, attempt, run_name))
+            logger = instantiate(node, **training_logger_kwargs(node, job_dir, attempt, run_name))
         except (ImportError, InstantiationException) as err:
             cause = err.__cause__ or err
             if isinstance(cause, ImportError) or "available" in str(cause) or "install" in str(cause).lower():

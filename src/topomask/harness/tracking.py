@@ -105,8 +105,8 @@ def override_params(overrides: Sequence[str]) -> dict[str, str]:
 # ------------------------------------------------------------------ training loggers
 
 
-def training_logger_kwargs(name: str, node: DictConfig, job_dir: Path, attempt: int, run_name: str) -> dict[str, Any]:
-    """The per-job arguments of logger ``name``: CSV gets a folder per attempt (``attempt_<n>``: CSVLogger deletes
+def training_logger_kwargs(node: DictConfig, job_dir: Path, attempt: int, run_name: str) -> dict[str, Any]:
+    """The per-job arguments of the logger ``node``: CSV gets a folder per attempt (``attempt_<n>``: CSVLogger deletes
     ``metrics.csv`` in a reused one), TensorBoard one folder for all attempts, MLflow the run of an earlier attempt
     when ``<job>/logs/mlflow_run.json`` names one that the store still has."""
     kwargs: dict[str, Any] = {}
@@ -128,7 +128,13 @@ def _known_mlflow_run(job_dir: Path, tracking_uri: str) -> str | None:
     path = job_dir / "logs" / MLFLOW_RUN_FILE
     if not path.is_file():
         return None
-    saved = json.loads(path.read_text())
+    try:
+        saved = json.loads(path.read_text())
+        if not isinstance(saved.get("run_id"), str):
+            raise ValueError("no run_id string")
+    except (ValueError, AttributeError) as err:
+        raise ValueError(f"{path}: not a tracker run file ({err}); expected {{\"run_id\": ..., \"tracking_uri\": "
+                         f"...}} as an earlier attempt wrote it. Delete it to start a new MLflow run") from err
     if saved.get("tracking_uri") != tracking_uri:
         return None
     from mlflow.exceptions import MlflowException
