@@ -32,6 +32,27 @@ log = logging.getLogger("topomask.run")
 register_resolvers()
 
 
+class _NoAdvertisement(logging.Filter):
+    """Drops Lightning's tip that advertises its cloud logger."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return "litlogger" not in record.getMessage()
+
+
+def _one_line_per_lightning_message() -> None:
+    """Lightning's package logger prints through a console handler of its own (``INFO: ...``) and also propagates
+    to the root logger, which Hydra's job logging prints: every Lightning line came out twice. Where Hydra's
+    handlers are in place, Lightning's own goes, so each line prints once in Hydra's format and reaches the job's
+    log file; its cloud-logger tip is dropped."""
+    package = logging.getLogger("lightning")
+    if logging.getLogger().handlers:
+        for handler in [h for h in package.handlers if type(h) is logging.StreamHandler]:
+            package.removeHandler(handler)
+    rank_zero = logging.getLogger("lightning.pytorch.utilities.rank_zero")
+    if not any(isinstance(f, _NoAdvertisement) for f in rank_zero.filters):
+        rank_zero.addFilter(_NoAdvertisement())
+
+
 def _apply_extras(cfg: DictConfig) -> None:
     if cfg.extras.get("ignore_warnings"):
         warnings.filterwarnings("ignore", module="lightning")
@@ -52,6 +73,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     from topomask.harness.tasks import TASKS, global_rank
 
     _apply_extras(cfg)
+    _one_line_per_lightning_message()
     try:
         result = TASKS[cfg.task](cfg, overrides)
     except Exception as err:

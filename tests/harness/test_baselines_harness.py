@@ -78,3 +78,19 @@ def test_bad_baseline_names_fail_before_any_work(toy_runs: Path) -> None:
     (cell,) = sweep_cells(None, ["task=eval", *TOY, "baselines.types=[mask]"])
     with pytest.raises(ValueError, match=r"unknown baseline\(s\) \['mask'\]"):
         TASKS["eval"](cell.cfg)
+
+
+def test_the_printed_table_gives_a_baseline_one_row_where_every_topology_mode_scores_alike() -> None:
+    """The empty baseline scores 0 in every mode: one ``all modes`` row. The constant baseline's TOP_ll differs
+    between modes: a row per mode. A learned output keeps a row per mode even where they agree."""
+    modes = ("v1.1", "remapped", "fixed")
+    same = {"DET_l": 0.25, "TOP_ll": 0.1, "OLS_l": 0.2}
+    metrics = {"mask": {m: dict(same) for m in modes},
+               "empty": {m: {"DET_l": 0.0, "TOP_ll": 0.0, "OLS_l": 0.0} for m in modes},
+               "constant": {m: {**same, "TOP_ll": t} for m, t in zip(modes, (0.1, 0.2, 0.3))}}
+    rows = [line.split() for line in results_table(metrics).splitlines()[2:]]  # below the two header lines
+    assert rows == [["mask", "v1.1", "25.0", "10.0", "20.0"], ["remapped", "25.0", "10.0", "20.0"],
+                    ["fixed", "25.0", "10.0", "20.0"],
+                    ["empty", "(baseline)", "all", "modes", "0.0", "0.0", "0.0"],
+                    ["constant", "(baseline)", "v1.1", "25.0", "10.0", "20.0"], ["remapped", "25.0", "20.0", "20.0"],
+                    ["fixed", "25.0", "30.0", "20.0"]]

@@ -9,6 +9,7 @@ import pandas as pd
 from topomask.baselines import BASELINE_TYPES
 
 PRINTED_METRICS = ("DET_l", "DET_l_ch", "TOP_ll", "OLS_l", "DET_t", "TOP_lt", "OLS", "IoU_lane")
+ALL_MODES = "all modes"
 
 
 def left_out_baselines(extra: dict[str, Any]) -> dict[str, str]:
@@ -21,7 +22,8 @@ def results_table(metrics: dict[str, dict[str, dict[str, Any]]], left_out: dict[
     """Rows: output type x topology mode, the learned outputs first, then the baselines (empty, constant,
     retrieval: :mod:`topomask.baselines`, scored on the same val frames); columns: DET_l, DET_l_ch,
     TOP_ll, OLS_l, then DET_t, TOP_lt, OLS and the lane-raster IoU ``IoU_lane`` where the record has them (the
-    evaluator gives the first three only on GT with traffic elements) (x100, 1 decimal). Records without
+    evaluator gives the first three only on GT with traffic elements) (x100, 1 decimal). A baseline whose printed
+    metrics are equal in every topology mode gets one row, topology ``all modes``. Records without
     baselines show the learned rows only; each baseline in ``left_out`` (:func:`left_out_baselines`) gets a line
     under the table with the reason the data could not give it."""
     table = _metrics_table(metrics)
@@ -34,9 +36,13 @@ def _metrics_table(metrics: dict[str, dict[str, dict[str, Any]]]) -> str:
     baselines = [o for o in BASELINE_TYPES if o in metrics]
     rows = []
     for output_type in learned + baselines:
-        for mode, values in metrics[output_type].items():
-            label = f"{output_type} (baseline)" if output_type in baselines else output_type
-            rows.append({"output": label, "topology": mode} | {m: values[m] for m in PRINTED_METRICS if m in values})
+        printed = {mode: {m: values[m] for m in PRINTED_METRICS if m in values}
+                   for mode, values in metrics[output_type].items()}
+        if output_type in baselines and len(printed) > 1 and all(v == next(iter(printed.values()))
+                                                                  for v in printed.values()):
+            printed = {ALL_MODES: next(iter(printed.values()))}  # one row where every topology mode scores alike
+        label = f"{output_type} (baseline)" if output_type in baselines else output_type
+        rows += [{"output": label, "topology": mode} | values for mode, values in printed.items()]
     if not rows:
         return "(no metrics)"
     frame = pd.DataFrame(rows).set_index(["output", "topology"])

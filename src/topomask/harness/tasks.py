@@ -194,7 +194,7 @@ def fit(cfg: DictConfig, job_dir: Path, overrides: list[str] | None = None
     trainer.fit(module, datamodule=datamodule, ckpt_path=str(ckpt) if ckpt is not None else None)
     fit_s, fit_cpu_s = time.perf_counter() - start, time.process_time() - cpu_start
     final = job_dir / "checkpoints" / "last.ckpt"
-    trainer.save_checkpoint(final)
+    trainer.save_checkpoint(final, weights_only=False)  # the full state, as the periodic saves (no notice)
     facts = {
         "resumed_from_step": resumed_from,
         "steps": int(trainer.global_step),
