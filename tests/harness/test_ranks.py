@@ -4,7 +4,7 @@ attempts file and no prepared data; it waits for rank 0's data and gives up when
 The rank comes from ``RANK`` or, under SLURM with several tasks, ``SLURM_PROCID``
 (:func:`topomask.harness.tasks.global_rank`). On the toy pipeline (``toy_pipeline.py``): the harness logic under
 test is the same as on topomask's own stack; the 2-process DDP run of the real stack is the ``ddp`` section of
-``tests/test_gpu_check.py``.
+``benchmarks/gpu_check.py``, run and asserted by ``tests/test_device_kit.py``.
 """
 
 from __future__ import annotations
