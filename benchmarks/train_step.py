@@ -117,15 +117,20 @@ def make_batch(module, batch_size: int, image_hw: tuple[int, int], lane_count: i
             "targets": [lanes(lane_count, grid).to(device) for _ in range(batch_size)]}
 
 
+def adamw(module) -> torch.optim.Optimizer:
+    """The module's AdamW parameter groups (encoder, decoder, and the TE branch's when it has one)."""
+    te = getattr(module, "te_branch", None)
+    return build_optimizer(module.bev_encoder, module.decoder, module.optim,
+                           extra_groups=None if te is None else te_parameter_groups(te, module.optim.lr))
+
+
 def time_train_steps(module, batch: dict, dtype: torch.dtype | None, steps: int, warmup: int,
                      device: torch.device) -> tuple[float, float]:
     """Seconds per AdamW step (forward, loss, backward, clip 35, step, the TE branch's parameter groups included when
     the module has one; autocast to ``dtype`` unless None) over
     ``steps`` steps after ``warmup`` untimed ones, and the peak memory in GiB of the timed steps (CUDA:
     ``torch.cuda.max_memory_allocated`` after a reset; CPU: the process's max RSS so far)."""
-    te = getattr(module, "te_branch", None)
-    optimizer = build_optimizer(module.bev_encoder, module.decoder, module.optim,
-                                extra_groups=None if te is None else te_parameter_groups(te, module.optim.lr))
+    optimizer = adamw(module)
 
     def step() -> None:
         with torch.autocast(device.type, dtype=dtype or torch.float32, enabled=dtype is not None):
@@ -326,9 +331,7 @@ def profile_cell(spec: dict, args: argparse.Namespace) -> dict:
     batch = {"images": torch.rand(args.batch or 2, len(RING_CAMERAS), 3, *args.image_hw),
              "intrinsics": intrinsics, "cam_to_ego": cam_to_ego, "lidar": lidar,
              "targets": [lanes(args.lanes, grid) for _ in range(args.batch or 2)]}
-    te = getattr(module, "te_branch", None)
-    optimizer = build_optimizer(module.bev_encoder, module.decoder, module.optim,
-                                extra_groups=None if te is None else te_parameter_groups(te, module.optim.lr))
+    optimizer = adamw(module)
     dtype = PRECISIONS[spec["precision"]]
 
     def autocast():

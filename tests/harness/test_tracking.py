@@ -24,6 +24,7 @@ import pytest
 import torch
 from toy_cli import run_in_process
 
+from topomask.harness.lightning_setup import checkpoint_step
 from topomask.harness.records import RECORD_FILE
 from topomask.harness.tracking import MLFLOW_RUN_FILE, flat_metrics
 
@@ -148,11 +149,11 @@ def test_tensorboard_holds_the_training_curves_and_each_eval_in_its_folder(track
 
 
 def _checkpoint_step(job_dir: Path) -> int | None:
+    """The global step of ``job_dir``'s ``last.ckpt``, or ``None`` while it is absent or being written."""
     try:
-        state = torch.load(job_dir / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=True)
+        return checkpoint_step(job_dir / "checkpoints" / "last.ckpt")
     except (FileNotFoundError, RuntimeError, EOFError, ValueError):
         return None
-    return int(state["global_step"])
 
 
 @pytest.mark.slow

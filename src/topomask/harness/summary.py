@@ -38,9 +38,9 @@ def _metrics_table(metrics: dict[str, dict[str, dict[str, Any]]]) -> str:
     for output_type in learned + baselines:
         printed = {mode: {m: values[m] for m in PRINTED_METRICS if m in values}
                    for mode, values in metrics[output_type].items()}
-        if output_type in baselines and len(printed) > 1 and all(v == next(iter(printed.values()))
-                                                                  for v in printed.values()):
-            printed = {ALL_MODES: next(iter(printed.values()))}  # one row where every topology mode scores alike
+        first = next(iter(printed.values()), None)
+        if output_type in baselines and len(printed) > 1 and all(v == first for v in printed.values()):
+            printed = {ALL_MODES: first}  # one row where every topology mode scores alike
         label = f"{output_type} (baseline)" if output_type in baselines else output_type
         rows += [{"output": label, "topology": mode} | values for mode, values in printed.items()]
     if not rows:

@@ -148,13 +148,11 @@ def _known_mlflow_run(job_dir: Path, tracking_uri: str) -> str | None:
 
 
 def remember_training_runs(loggers: Sequence[Any], job_dir: Path) -> None:
-    """Rank 0: start each MLflow logger's run now and keep its id in ``<job>/logs/mlflow_run.json``, so that an
+    """Start each MLflow logger's run now and keep its id in ``<job>/logs/mlflow_run.json``, so that an
     attempt killed at any later point is continued by the next one."""
     from lightning.pytorch.loggers import MLFlowLogger
 
-    if not rank_zero():
-        return
-    for logger in loggers:
+    for logger in loggers:  # trackers are built on rank 0 only (lightning_setup.build_loggers)
         if isinstance(logger, MLFlowLogger) and logger.run_id is not None:
             write_json_atomic(job_dir / "logs" / MLFLOW_RUN_FILE,
                               {"run_id": logger.run_id, "experiment_id": logger.experiment_id,
@@ -169,7 +167,7 @@ def log_training_params(loggers: Sequence[Any], cfg: DictConfig, overrides: Sequ
     params = {**flat_params(OmegaConf.to_container(cfg, resolve=True)), **override_params(overrides),
               "train_hash": train_hash}
     for logger in loggers:
-        if isinstance(logger, MLFlowLogger) and rank_zero():
+        if isinstance(logger, MLFlowLogger):
             logged = logger.experiment.get_run(logger.run_id).data.params
             logger.log_hyperparams({k: v for k, v in params.items() if k not in logged})
         else:
@@ -212,7 +210,7 @@ def _mlflow_log(client: Any, run_id: str, params: Mapping[str, Any], metrics: Ma
     """Parameters not yet on the run, ``metrics`` at ``step``, and ``tags``."""
     from mlflow.entities import Metric, Param, RunTag
 
-    logged = client.get_run(run_id).data.params
+    logged = client.get_run(run_id).data.params if params else {}
     new = [Param(k, str(v)) for k, v in params.items() if k not in logged]
     now = int(time.time() * 1000)
     values = [Metric(k, v, now, step) for k, v in metrics.items()]
@@ -252,13 +250,11 @@ def log_training_record(cfg: DictConfig, job_dir: Path, record: Any, record_path
 
 def eval_params(cfg: DictConfig, trained_dir: Path, eval_key: str, record_path: Path,
                 overrides: Sequence[str]) -> dict[str, Any]:
-    """An eval run's parameters: its switches (``decode``, ``topology``, ``output``, flattened), the overrides, the
-    training and eval hashes, the record's path."""
-    from topomask.harness.hashing import EVAL_KEYS
+    """An eval run's parameters: what its hash covers (:func:`~topomask.harness.hashing.eval_view`: ``decode``,
+    ``topology``, ``output``, flattened, and the training hash), the overrides, the eval hash, the record's path."""
+    from topomask.harness.hashing import eval_view
 
-    resolved = OmegaConf.to_container(cfg, resolve=True)
-    switches = flat_params({key: resolved.get(key) for key in EVAL_KEYS})
-    return {**switches, **override_params(overrides), "train_hash": trained_dir.name, "eval_hash": eval_key,
+    return {**flat_params(eval_view(cfg, trained_dir.name)), **override_params(overrides), "eval_hash": eval_key,
             "record": str(record_path)}
 
 
