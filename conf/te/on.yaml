@@ -24,8 +24,10 @@ sizes:
     n_heads: 8
     ffn_dim: 2048
     topology_dim: 128
-# learning-rate multiplier of the TE backbone (as the lane branch's PV backbone: 0.1)
+# learning-rate multiplier of the TE backbone, relative to the branch's rate (as the lane branch's PV backbone: 0.1)
 backbone_lr_mult: 0.1
+# the branch's learning rate relative to the lane model's base rate (model.optim.lr); the paper trains both at one
+lr_mult: 1.0
 # DN-DETR denoising queries (training only): DN-DETR's 5 groups, label noise 0.2, box noise 0.4
 dn: {enabled: true, groups: 5, label_noise: 0.2, box_noise: 0.4}
 # DAB-DETR's Hungarian matching costs: focal class 2, L1 5, GIoU 2

@@ -6,9 +6,11 @@ import copy
 
 import pytest
 import torch
+from omegaconf import OmegaConf
 from torch import nn
 
 from tests.lit.builders import tiny_config
+from topomask.harness.resolvers import CONF_DIR
 from topomask.lit import optim
 from topomask.lit.factory import module_from_config
 from topomask.lit.module import TopoMaskModule
@@ -112,3 +114,19 @@ def test_module_clips_gradient_norm_and_value_without_the_precision_plugin() -> 
         module.configure_gradient_clipping(None, 0.5 if algorithm == "norm" else 0.01, algorithm)
         grads = torch.cat([p.grad.flatten() for p in module.parameters()])
         assert check(grads) and not torch.equal(grads, torch.cat([g.flatten() for g in before]))
+
+
+def test_the_traffic_element_branch_trains_at_its_own_multiple_of_the_base_rate() -> None:
+    """``te.lr_mult`` scales the whole branch (its backbone keeps ``backbone_lr_mult`` on top); 1 is the lane rate."""
+    te_on = OmegaConf.to_container(OmegaConf.load(CONF_DIR / "te" / "on.yaml"))
+    rates = {}
+    for lr_mult in (1.0, 0.25):
+        cfg = {**tiny_config(cameras=2, lidar=False), "te": {**te_on, "lr_mult": lr_mult}}
+        optimizer = module_from_config(cfg).configure_optimizers()["optimizer"]
+        rates[lr_mult] = {g["name"]: g["initial_lr"] for g in optimizer.param_groups}
+    base = rates[1.0]["decoder"]
+    assert rates[1.0]["te"] == pytest.approx(base) and rates[1.0]["te_backbone"] == pytest.approx(0.1 * base)
+    assert rates[0.25]["te"] == pytest.approx(0.25 * base)
+    assert rates[0.25]["te_backbone"] == pytest.approx(0.025 * base)
+    assert {k: v for k, v in rates[0.25].items() if not k.startswith("te")} == {
+        k: v for k, v in rates[1.0].items() if not k.startswith("te")}

@@ -113,7 +113,8 @@ def bev_encoder_from_config(cfg: Mapping) -> nn.Module:
 
 def te_branch_from_config(te: Mapping, lane_dim: int) -> TeBranch:
     """The traffic-element branch of ``te`` (``conf/te/on.yaml``): ``sizes[size]`` (backbone, widths, layers,
-    queries, topology projection), ``dn``, ``matcher`` costs, ``loss.weights`` and ``backbone_lr_mult``.
+    queries, topology projection), ``dn``, ``matcher`` costs, ``loss.weights``, ``backbone_lr_mult`` and
+    ``lr_mult``.
 
     Raises:
         ValueError: ``te.size`` is not one of ``te.sizes``.
@@ -128,7 +129,8 @@ def te_branch_from_config(te: Mapping, lane_dim: int) -> TeBranch:
     detector = TeDetector(TeBackbone(backbone["depth"], backbone.get("weights"), backbone.get("channels") or ()),
                           dn=DnSettings(**te.get("dn", {})), **{k: int(v) for k, v in size.items()})
     criterion = TeCriterion(TeMatcher(**te.get("matcher", {})), TeLossWeights(**te.get("loss", {}).get("weights", {})))
-    return TeBranch(detector, lane_dim, topology_dim, criterion, float(te.get("backbone_lr_mult", 0.1)))
+    return TeBranch(detector, lane_dim, topology_dim, criterion, float(te.get("backbone_lr_mult", 0.1)),
+                    float(te.get("lr_mult", 1.0)))
 
 
 def module_from_config(cfg: Mapping, bev_encoder: nn.Module | None = None, val_scorer: Any = None) -> TopoMaskModule:

@@ -20,16 +20,18 @@ __all__ = ["TeBranch", "TeLossWeights"]
 class TeBranch(nn.Module):
     """Args:
         detector: the DAB-DETR detector. lane_dim: lane query channels. proj_dim: topology projection channels.
-        criterion: L_t / L_lt. backbone_lr_mult: learning-rate multiplier of ``detector.backbone``.
+        criterion: L_t / L_lt. backbone_lr_mult: learning-rate multiplier of ``detector.backbone`` (relative to the
+        branch's rate). lr_mult: the branch's learning rate relative to the lane model's base rate (1: the same).
     """
 
     def __init__(self, detector: TeDetector, lane_dim: int, proj_dim: int = 128, criterion: TeCriterion | None = None,
-                 backbone_lr_mult: float = 0.1) -> None:
+                 backbone_lr_mult: float = 0.1, lr_mult: float = 1.0) -> None:
         super().__init__()
         self.detector = detector
         self.lcte_head = LaneTeTopologyHead(lane_dim, detector.hidden_dim, proj_dim)
         self.criterion = criterion or TeCriterion()
         self.backbone_lr_mult = backbone_lr_mult
+        self.lr_mult = lr_mult
 
     def forward(self, images: Tensor, lane_queries: list[Tensor], targets: list[TeTargets] | None = None) -> dict:
         """Args:
