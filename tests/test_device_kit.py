@@ -65,13 +65,22 @@ def _image_view(folder: Path, image: frozenset[str]) -> set[str]:
     return linked
 
 
-@pytest.mark.slow
-def test_the_kit_alone_runs_the_gpu_check_in_an_image_like_interpreter(tmp_path: Path) -> None:
-    kit_module = _kit_module()
-    kit = tmp_path / "kit"
+@pytest.fixture(scope="module")
+def kit_build(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str]:
+    """The kit built once for this module's tests by ``benchmarks/device_kit.py``: its folder and the script's
+    output."""
+    kit = tmp_path_factory.mktemp("device_kit") / "kit"
     proc = subprocess.run([sys.executable, str(KIT), "--out", str(kit)], capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
-    assert "pip install --no-index --no-deps --target /tmp/site" in proc.stdout
+    return kit, proc.stdout
+
+
+@pytest.mark.slow
+def test_the_kit_alone_runs_the_gpu_check_in_an_image_like_interpreter(kit_build: tuple[Path, str],
+                                                                        tmp_path: Path) -> None:
+    kit_module = _kit_module()
+    kit, built = kit_build
+    assert "pip install --no-index --no-deps --target /tmp/site" in built
     wheels = sorted(p.name for p in kit.glob("*.whl"))
     assert {re.split(r"-\d", w, maxsplit=1)[0].replace("_", "-").lower() for w in wheels} == {
         "topomask", *kit_module.missing_requirements()}
@@ -138,7 +147,8 @@ print(sys.version_info[:2], topomask.__file__, hydra.__file__, cfg.model.predict
 
 
 @pytest.mark.slow
-def test_the_kit_installs_and_composes_the_paper_preset_on_python_312(tmp_path: Path) -> None:
+def test_the_kit_installs_and_composes_the_paper_preset_on_python_312(kit_build: tuple[Path, str],
+                                                                      tmp_path: Path) -> None:
     """The image's interpreter is CPython 3.12, this venv's 3.11, and torch for 3.12 is a several-GB download, so
     the GPU check itself is rehearsed on 3.11 (above). What 3.12 can check without torch: the kit installs with
     ``--no-index --no-deps --target``, every module of topomask compiles with 3.12's ``SyntaxWarning`` as an error,
@@ -147,9 +157,7 @@ def test_the_kit_installs_and_composes_the_paper_preset_on_python_312(tmp_path: 
     python = _python_312()
     if python is None:
         pytest.skip("no CPython 3.12 here (TOPOMASK_PYTHON312, python3.12 on PATH or pyenv's 3.12.x)")
-    kit = tmp_path / "kit"
-    subprocess.run([sys.executable, str(KIT), "--out", str(kit)], capture_output=True, text=True, check=True,
-                   timeout=600)
+    kit, _ = kit_build
     image = tmp_path / "image-312"
     subprocess.run([python, "-m", "venv", str(image)], check=True, timeout=120)
     index = subprocess.run([str(image / "bin" / "python"), "-m", "pip", "install", "-q", "pyyaml", "packaging"],
