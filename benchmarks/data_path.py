@@ -59,7 +59,7 @@ def training_dataset(work: Path, frames_per_segment: int) -> tuple[Any, Any]:
     work.mkdir(parents=True, exist_ok=True)
     root = _release(work, frames_per_segment)
     overrides = ["recipe=paper", "data=openlane_v2", f"data.root={root}", "bev.weights=null", "te=on",
-                 "trainer=cpu", "data.global_batch_size=1", f"paths.runs_dir={work / 'runs'}",
+                 "trainer=tiny_recipe", "data.global_batch_size=1", f"paths.runs_dir={work / 'runs'}",
                  f"paths.cache_dir={work / 'cache'}"]
     with composer():
         cfg = compose_cell(overrides).cfg

@@ -123,7 +123,7 @@ def main() -> int:
 
     torch.set_num_threads(1)
     overrides = ["recipe=paper", "data=openlane_v2", f"data.root={root}", "bev.weights=null", f"te={args.te}",
-                 "trainer=cpu", "data.global_batch_size=1", f"data.num_workers={args.workers}",
+                 "trainer=tiny_recipe", "data.global_batch_size=1", f"data.num_workers={args.workers}",
                  f"paths.runs_dir={args.work / 'runs'}", f"paths.cache_dir={args.work / 'cache'}"]
     with composer():
         cfg = compose_cell(overrides).cfg

@@ -1,8 +1,8 @@
 """Seconds per training step of tiny TopoMaskV3 with the traffic-element branch on and off, in one run.
 
-Both modules (``model=tiny bev=tiny``, BDA + ML1M, ``te=on`` at its tiny size with DN on, and ``te=off``) train on
-the same batch of 2 keyframes of the tiny synthetic world with traffic elements (seed 4, the overfit check's
-frames): forward, loss, backward and the AdamW step, ``--warmup`` untimed steps, then the median of ``--steps``
+Both modules (``model=tiny_recipe bev=resnet18``, BDA + ML1M, ``te=on`` at its tiny size with DN on, and ``te=off``)
+train on the same batch of 2 keyframes of the tiny synthetic world with traffic elements (seed 4, the overfit
+check's frames): forward, loss, backward and the AdamW step, ``--warmup`` untimed steps, then the median of ``--steps``
 timed ones. Prints both and the ratio on ``torch`` with ``--threads`` threads (1 = the CPU tests' setting).
 
 Example::
@@ -39,9 +39,9 @@ def load(group: str, name: str) -> dict:
 def step_seconds(te: str, frames: dict, world: Path, steps: int, warmup: int) -> float:
     """Median wall seconds of one optimisation step with ``te`` (``on`` | ``off``)."""
     torch.manual_seed(0)
-    cfg = {"model": load("model", "tiny"), "attention": load("attention", "bda"), "matcher": load("matcher", "ml1m"),
-           "heads": load("heads", "default"), "bev": {"preset": "tiny"}, "sensor": {"use_lidar": False},
-           "te": load("te", te)}
+    cfg = {"model": load("model", "tiny_recipe"), "attention": load("attention", "bda"),
+           "matcher": load("matcher", "ml1m"), "heads": load("heads", "default"), "bev": {"preset": "tiny"},
+           "sensor": {"use_lidar": False}, "te": load("te", te)}
     module = module_from_config(cfg).train()
     dm = OpenLaneV2DataModule(frames, frames, world, module.bev_encoder.grid, IMAGE_PREPROCESS["tiny"], batch_size=2,
                               traffic_elements=te == "on")

@@ -5,14 +5,17 @@
 # Groups marked `optional` belong to other parts of topomask (decoder/training: model, attention,
 # matcher, heads; BEV encoder: sensor, bev); the harness validates that the selected options exist
 # before any work starts (topomask.harness.validate).
+# The choices below are what a bare run uses: the CPU recipe's (conf/recipe/cpu.yaml, last in the list, selects the
+# same sensor / bev / model / trainer); recipe=tiny | recipe=paper replace them (recipe=paper te too), and any group
+# can still be chosen on its own (`sensor=camera`).
 defaults:
   - _self_
   - data: synthetic
   - split: original
   - range: r50
-  - optional sensor: camera
-  - optional bev: tiny
-  - optional model: tiny
+  - optional sensor: camera_lidar
+  - optional bev: resnet18
+  - optional model: cpu_recipe
   - optional attention: bda
   - optional matcher: ml1m
   - optional heads: default
@@ -23,7 +26,7 @@ defaults:
   - arch: topomaskv3
   - decode: default
   - topology: all
-  - trainer: cpu
+  - trainer: cpu_recipe
   - logger: csv
   - callbacks: default
   - paths: default
@@ -32,7 +35,7 @@ defaults:
   - hydra: default
   - optional sweeps: null
   - experiment: null
-  # the CPU recipe by default (conf/recipe/cpu.yaml); recipe=tiny | recipe=paper select the others
+  # the CPU recipe by default; recipe=tiny | recipe=paper select the others
   - recipe: cpu
 
 # train: fit, then evaluate every output type in every topology mode (writes final_metrics.json).

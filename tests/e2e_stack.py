@@ -28,7 +28,7 @@ from topomask.harness.sweeps import Cell, compose_cell, composer
 from topomask.harness.tasks import TASKS
 from topomask.model.targets import LaneTargets
 
-BASE = ("data=synthetic_tiny", "model=tiny", "trainer.enable_progress_bar=false", "baselines.types=[]")
+BASE = ("data=synthetic_tiny", "model=tiny_recipe", "trainer.enable_progress_bar=false", "baselines.types=[]")
 """Overrides of every job here: the tiny world and the smallest model preset; no baselines (not under test)."""
 JOB = ("sweeps=sensor_modalities_long_range", "split=original", "range=r100", "sensor=camera_lidar",
        "trainer.max_steps=1")

@@ -6,8 +6,8 @@ Per cell, the expected switches come from the cell's own overrides and the prese
 the module (the decoder's cross-attention class, the matcher's Bezier cost, which heads exist, the BEV
 encoder's LiDAR branch and grid extent, the traffic-element branch), the datamodule (representation, LiDAR input,
 traffic-element inputs, split files, range of the GT) and the decoding options (eval-time ``decode.*`` cells).
-Cells run on the tiny world with the smallest model preset (``model=tiny``); a module is built once per distinct
-model config and a datamodule once per distinct data config.
+Cells run on the tiny world with the smallest model preset (``model=tiny_recipe``); a module is built once per
+distinct model config and a datamodule once per distinct data config.
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@
 # C_BEV = 256 (supplementary "Architecture Hyperparameters"). Offline: bev.weights=/path/to/resnet50_state_dict.pth,
 # or bev.weights=null for random weights.
 # Network inputs: ImagePreprocess.paper() (0.5x, top crops 178 / 19 px, 1024 x 736).
-# Mirrors topomask.model.bev.presets.PRESETS["paper"] (tests/model/bev/test_configs.py checks they agree).
+# Mirrors topomask.model.bev.presets.PRESETS["paper"] (tests/model/bev/test_bev_configs.py checks they agree).
 # The grid follows the `range` group (same cell counts: r100 doubles the cell size); cameras and the LiDAR
 # switch come from the `sensor` group (camera | camera_lidar).
 _target_: topomask.model.bev.BevEncoder

@@ -30,7 +30,7 @@ from topomask.metrics.submission_check import SubmissionFormatError, load_submis
 
 REPO = Path(__file__).resolve().parents[2]
 TINY = ("data=openlane_v2", "data.image_preprocess=av2_tiny", "data.num_workers=0", "data.global_batch_size=2",
-        "model=tiny", "recipe=tiny", "trainer.max_steps=1", "trainer.enable_progress_bar=false",
+        "model=tiny_recipe", "recipe=tiny", "trainer.max_steps=1", "trainer.enable_progress_bar=false",
         "baselines.types=[empty]")
 
 

@@ -72,12 +72,13 @@ def random_batch(batch: int, use_lidar: bool, seed: int = 0, cameras: int = 7,
 
 def tiny_config(attention: str = "bda", matcher: str = "ml1m", lidar: bool = False, offset: bool = True,
                 height: bool = True, bezier: bool | None = True, cameras: int = 7) -> dict:
-    """The composed-config subset the module factory reads, from the real conf/ files (model=tiny, bev=tiny)."""
+    """The composed-config subset the module factory reads, from the real conf/ files (model=tiny_recipe) and the
+    Python BEV preset ``tiny`` (the preset conf/bev/resnet18.yaml mirrors)."""
     from omegaconf import OmegaConf
 
     from topomask.harness.resolvers import CONF_DIR
 
-    model = OmegaConf.to_container(OmegaConf.load(CONF_DIR / "model" / "tiny.yaml"))
+    model = OmegaConf.to_container(OmegaConf.load(CONF_DIR / "model" / "tiny_recipe.yaml"))
     heads = {"offset": offset, "height": height}
     if bezier is not None:
         heads["bezier"] = bezier

@@ -16,8 +16,8 @@ def composed(*overrides: str):
 
 
 @pytest.mark.parametrize("overrides,attention,bezier,lidar,cost_reg", [
-    (["model=tiny", "attention=ma", "matcher=mm", "heads=base", "sensor=camera_lidar"], "ma", False, True, 0.0),
-    (["model=tiny", "attention=bda", "matcher=ml1m", "heads=default", "sensor=camera"], "bda", True, False, 5.0),
+    (["model=tiny_recipe", "attention=ma", "matcher=mm", "heads=base", "sensor=camera_lidar"], "ma", False, True, 0.0),
+    (["model=tiny_recipe", "attention=bda", "matcher=ml1m", "heads=default", "sensor=camera"], "bda", True, False, 5.0),
     (["recipe=paper", "attention=bda", "matcher=ml1m", "heads.offset=false", "bev.weights=null"], "bda", True, False,
      5.0),
 ])
@@ -33,4 +33,4 @@ def test_module_from_composed_config(overrides, attention, bezier, lidar, cost_r
 
 def test_composed_invalid_switches_fail_clearly() -> None:
     with pytest.raises(ValueError, match="attention=bda needs the Bezier head"):
-        stack.module(composed("model=tiny", "attention=bda", "matcher=mm", "heads=base"))
+        stack.module(composed("model=tiny_recipe", "attention=bda", "matcher=mm", "heads=base"))

@@ -59,7 +59,7 @@ def test_lidar_gains_no_longer_shares_the_topomaskv3_trainings() -> None:
     assert len(topobda) == len(topomaskv3) == 8 and not topobda & topomaskv3
 
 
-@pytest.mark.parametrize("size,queries", [("model=tiny", 20), ("recipe=paper", 200)])
+@pytest.mark.parametrize("size,queries", [("model=tiny_recipe", 20), ("recipe=paper", 200)])
 def test_the_size_is_still_picked_by_model(size: str, queries: int) -> None:
     cell = _cell("sweeps=lidar_gains", "arch=topobda", size)
     assert cell.cfg.model.decoder.num_queries == queries

@@ -1,4 +1,4 @@
-"""The Hydra configs conf/bev/{tiny,paper}.yaml and conf/sensor/*.yaml build the coded presets; bev=paper
+"""The Hydra configs conf/bev/{resnet18,paper}.yaml and conf/sensor/*.yaml build the coded presets; bev=paper
 defaults to the ImageNet backbone weights."""
 
 from __future__ import annotations
@@ -37,12 +37,13 @@ def architecture(encoder: BevEncoder) -> dict:
     }
 
 
-@pytest.mark.parametrize("preset", ["tiny", "paper"])
+@pytest.mark.parametrize("option,preset", [("resnet18", "tiny"), ("paper", "paper")])
 @pytest.mark.parametrize("sensor", ["camera", "camera_lidar"])
-def test_yaml_matches_preset(preset: str, sensor: str) -> None:
-    cfg = compose_bev(f"+bev={preset}", f"+sensor={sensor}")
+def test_yaml_matches_preset(option: str, preset: str, sensor: str) -> None:
+    """conf/bev/<option>.yaml builds the Python preset ``preset``."""
+    cfg = compose_bev(f"+bev={option}", f"+sensor={sensor}")
     assert cfg.bev.weights == PRESETS[preset]["weights"]
-    cfg = compose_bev(f"+bev={preset}", f"+sensor={sensor}", "bev.weights=null")  # no download here
+    cfg = compose_bev(f"+bev={option}", f"+sensor={sensor}", "bev.weights=null")  # no download here
     assert list(cfg.sensor.cameras) == list(RING_CAMERAS)
     from_yaml = instantiate(cfg.bev)
     from_code = build_encoder(preset, use_lidar=sensor == "camera_lidar", weights=None)
@@ -67,6 +68,6 @@ def test_paper_defaults_to_imagenet_weights_and_fails_clearly_offline(monkeypatc
 def test_grid_follows_the_range_group() -> None:
     cfg = compose_bev("+bev=paper", "+sensor=camera", "+range=r100")
     assert instantiate(cfg.bev.grid) == BevGrid.long_range()  # the grid alone: no backbone, no weights
-    cfg = compose_bev("+bev=tiny", "+sensor=camera", "+range=r100")
+    cfg = compose_bev("+bev=resnet18", "+sensor=camera", "+range=r100")
     grid = instantiate(cfg.bev.grid)
     assert (grid.height, grid.width, grid.resolution, grid.y_max) == (100, 52, 2.0, 52.0)

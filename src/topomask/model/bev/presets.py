@@ -1,6 +1,7 @@
 """Named encoder sizes: ``paper`` (the paper's architecture) and ``tiny`` (trainable on a 2-core CPU).
 
-``conf/bev/{paper,tiny}.yaml`` are the Hydra form of these (a test checks they agree).
+``conf/bev/paper.yaml`` and ``conf/bev/resnet18.yaml`` (preset ``tiny``) are the Hydra form of these (a test checks
+they agree).
 """
 
 from __future__ import annotations

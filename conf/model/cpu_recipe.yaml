@@ -1,5 +1,5 @@
 # TopoMaskV3 decoder + training, CPU recipe (issue 11): the tiny preset's layout, retuned to learn per
-# CPU-minute on a 2-core machine from a randomly initialised backbone. What differs from model=tiny and why
+# CPU-minute on a 2-core machine from a randomly initialised backbone. What differs from model=tiny_recipe and why
 # (measured in docs/model.md, "CPU recipe"):
 # * 40 queries: the tiny preset's 20 are fewer than the GT lanes of 17-26% of the default world's frames.
 # * encoder_lr_mult 1.0: the paper's x0.1 protects an ImageNet-pretrained backbone; here the backbone starts
@@ -12,9 +12,9 @@
 # * lr 2e-3 (tiny 1e-3) with 50 warm-up steps (tiny 10): the Dice, class and Bezier terms fall faster over
 #   the first 300 steps (Dice 4.00 vs 4.15 at step 300) with no instability.
 defaults:
-  - tiny
+  - tiny_recipe
   - _self_
-name: cpu
+name: cpu   # hashed into the training hash: kept from when this file was model=cpu
 decoder:
   num_queries: 40
 loss:

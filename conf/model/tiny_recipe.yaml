@@ -1,6 +1,6 @@
-# TopoMaskV3 decoder + training, tiny preset: the paper's layout at CPU size (one optimisation
-# step at batch 2 takes about a second on 2 cores with bev=tiny). Keys: topomask.lit.factory.
-name: tiny
+# TopoMaskV3 decoder + training of the tiny recipe (recipe=tiny): the paper's layout at CPU size (one optimisation
+# step at batch 2 takes about a second on 2 cores with bev=resnet18). Keys: topomask.lit.factory.
+name: tiny  # hashed into the training hash: kept from when this file was model=tiny
 decoder:
   hidden_dim: 32
   mask_dim: 32

@@ -1,11 +1,12 @@
-# Lightning Trainer on CPU (the default; the tiny preset trains within minutes on 2 cores).
+# Lightning Trainer of the tiny recipe (recipe=tiny): CPU, fp32, 200 steps (the tiny preset trains within minutes on
+# 2 cores). Not the default: a bare run uses the CPU recipe's trainer=cpu_recipe, which is this one at 1500 steps.
 _target_: lightning.pytorch.Trainer
 accelerator: cpu
 devices: 1
 num_nodes: 1
 strategy: auto
 precision: 32-true
-max_steps: 200          # the bare run: world + GT + 200 tiny steps + evaluation within 15 min on 2 cores
+max_steps: 200          # world + GT + 200 tiny steps + evaluation within 15 min on 2 cores
 max_epochs: -1
 gradient_clip_val: 35.0
 check_val_every_n_epoch: null

@@ -1,8 +1,9 @@
-# BEV encoder small enough to train on a 2-core CPU: random-init ResNet-18 + FPN-64, its three levels fused and
-# lifted at 1/8 with 1 m depth bins and 16 channels per voxel on a 100 x 52 x 5 grid (1 m cells at r50), 3x3
-# collapse conv, C_BEV = 64.
+# BEV encoder small enough to train on a 2-core CPU, shared by recipe=cpu and recipe=tiny (so named for its backbone,
+# not after either recipe): random-init ResNet-18 + FPN-64, its three levels fused and lifted at 1/8 with 1 m depth
+# bins and 16 channels per voxel on a 100 x 52 x 5 grid (1 m cells at r50), 3x3 collapse conv, C_BEV = 64.
 # Network inputs: the synthetic world's 1/16-AV2 images, ImagePreprocess.paper_scaled(1/16, 1/16) (128 x 96).
-# Mirrors topomask.model.bev.presets.PRESETS["tiny"] (tests/model/bev/test_configs.py checks they agree).
+# Mirrors the Python preset topomask.model.bev.presets.PRESETS["tiny"] (tests/model/bev/test_bev_configs.py checks
+# they agree).
 # The grid follows the `range` group (same cell counts: r100 doubles the cell size); cameras and the LiDAR
 # switch come from the `sensor` group (camera | camera_lidar).
 _target_: topomask.model.bev.BevEncoder
