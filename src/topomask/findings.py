@@ -41,6 +41,7 @@ from pathlib import Path
 
 from topomask.harness.findings import FindingsSpec
 from topomask.harness.resolvers import register_resolvers
+from topomask.harness.validate import ConfigError, check_renamed
 
 Runner = Callable[[list[str]], int]
 
@@ -213,6 +214,11 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv[:argv.index("--")] if "--" in argv else argv)
     if not args.findings.is_file():
         parser.error(f"{args.findings}: no such findings file (conf/findings/<scale>.yaml)")
+    try:
+        check_renamed(extra)
+    except ConfigError as err:
+        print(f"[topomask] invalid config: {err}", file=sys.stderr)
+        return 2
     register_resolvers()
     spec = FindingsSpec.load(args.findings)
     if args.restore is not None:

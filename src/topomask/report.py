@@ -40,7 +40,7 @@ from topomask.harness.tables import (
     row_texts,
 )
 from topomask.harness.tracking import log_sweep_report, tracker_nodes
-from topomask.harness.validate import ConfigError, group_options
+from topomask.harness.validate import ConfigError, check_renamed, group_options
 from topomask.io import write_bytes_atomic
 
 
@@ -195,6 +195,11 @@ def main(argv: list[str] | None = None) -> int:
                         help="add the empty / constant / retrieval baselines as rows to tables whose rows are "
                              "output types")
     args = parser.parse_intermixed_args(argv)
+    try:
+        check_renamed(args.overrides)
+    except ConfigError as err:
+        print(f"[topomask] invalid config: {err}", file=sys.stderr)
+        return 2
     if args.findings is not None:
         return findings_report(args.findings, args.out, args.allow_partial, args.status)
     tables = [o.split("=", 1)[1] for o in args.overrides if o.startswith("sweeps=")]

@@ -25,7 +25,7 @@ from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
 from topomask.harness.resolvers import CONF_DIR, PRIMARY_CONFIG, register_resolvers
-from topomask.harness.validate import ConfigError, validate
+from topomask.harness.validate import ConfigError, check_renamed, validate
 from topomask.io import write_json_atomic
 
 log = logging.getLogger("topomask.run")
@@ -99,12 +99,37 @@ def run(cfg: DictConfig) -> dict[str, Any]:
 
 
 @hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name=PRIMARY_CONFIG)
-def main(cfg: DictConfig) -> dict[str, Any]:
+def _hydra_main(cfg: DictConfig) -> dict[str, Any]:
     try:
         return run(cfg)
     except ConfigError as err:
         print(f"[topomask] invalid config: {err}", file=sys.stderr)
         sys.exit(2)
+
+
+def _sweep_params(arguments: list[str]) -> list[str]:
+    """``hydra.sweeper.params`` of the sweep files that ``sweeps=<name>`` arguments select, as ``key=value``."""
+    from topomask.harness.sweeps import sweep_file, sweeper_params
+
+    params = []
+    for name in (a.split("=", 1)[1] for a in arguments if a.startswith("sweeps=")):
+        try:
+            params += [f"{k}={v}" for k, v in sweeper_params(sweep_file(name)).items()]
+        except ConfigError:
+            continue  # no such sweep: Hydra lists the valid ones
+    return params
+
+
+def main() -> None:
+    """The command line: a renamed config option (``model=cpu``) is refused in one line naming the new one before
+    Hydra starts (Hydra would stop at the missing option file first), then Hydra runs the task."""
+    arguments = sys.argv[1:]
+    try:
+        check_renamed([*arguments, *_sweep_params(arguments)])
+    except ConfigError as err:
+        print(f"[topomask] invalid config: {err}", file=sys.stderr)
+        sys.exit(2)
+    _hydra_main()
 
 
 if __name__ == "__main__":

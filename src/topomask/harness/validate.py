@@ -7,10 +7,13 @@ config folders, so a new option file is a valid choice without code changes.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Final
 
+from hydra.core.override_parser.overrides_parser import OverridesParser
+from hydra.core.override_parser.types import ValueType
+from hydra.errors import HydraException
 from omegaconf import DictConfig, OmegaConf
 
 from topomask.harness.resolvers import CONF_DIR, SWEEPS_DIR
@@ -40,6 +43,18 @@ NEEDS_BEZIER_HEAD: Final[dict[str, str]] = {
 }
 
 
+RENAMED: Final[dict[tuple[str, str], str]] = {
+    ("model", "cpu"): "cpu_recipe",
+    ("model", "tiny"): "tiny_recipe",
+    ("trainer", "cpu"): "tiny_recipe",
+    ("bev", "tiny"): "resnet18",
+}
+"""Config-group options that were renamed, ``{(group, old option): new option}``: each word of a choice names one
+thing (``cpu`` and ``tiny`` name the recipes ``recipe=cpu`` / ``recipe=tiny``; a recipe's own parts carry its name
+with ``_recipe``; the BEV encoder both CPU recipes share is named for its backbone). The files were renamed, not
+their contents, so every training hash stayed the same."""
+
+
 ARCH_GROUP: Final[str] = "arch"
 """The architecture presets (``conf/arch``): each pins attention / matcher / heads / output options."""
 
@@ -52,6 +67,42 @@ def group_options(group: str) -> list[str]:
     """Option names of config group ``group`` (``conf/<group>/*.yaml``; ``sweeps/*.yaml``)."""
     folder = SWEEPS_DIR if group == "sweeps" else CONF_DIR / group
     return sorted(p.stem for p in Path(folder).glob("*.yaml"))
+
+
+def check_renamed(arguments: Iterable[str]) -> None:
+    """Refuse, in one line that names the new option, a command-line override that selects a renamed option.
+
+    Hydra stops at an option it cannot find before any validation runs (``Could not find 'model/cpu'``), so this
+    runs on the arguments before Hydra composes: ``model=cpu``, ``+model=cpu``, sweeps such as ``model=cpu,paper``
+    or ``model=choice(tiny,paper)``. Arguments that are flags (``-m``) or no override are left to Hydra.
+
+    Args:
+        arguments: command-line arguments (``sys.argv[1:]``) or sweep-file params as ``key=value`` strings.
+
+    Raises:
+        ConfigError: ``model=cpu was renamed model=cpu_recipe`` for the first renamed option found.
+    """
+    parser = OverridesParser.create()
+    for argument in arguments:
+        if argument.startswith("-") or "=" not in argument:
+            continue
+        try:
+            override = parser.parse_override(argument)
+        except HydraException:
+            continue  # Hydra reports a malformed override itself
+        if override.is_delete() or override.is_hydra_override():
+            continue
+        if override.is_sweep_override():
+            if not override.is_discrete_sweep() or override.value_type == ValueType.GLOB_CHOICE_SWEEP:
+                continue  # a glob matches option files, and the old names have none
+            values = list(override.sweep_string_iterator())
+        else:
+            values = [override.value()]
+        group = override.key_or_group
+        for value in values:
+            new = RENAMED.get((group, str(value)))
+            if new is not None:
+                raise ConfigError(f"{group}={value} was renamed {group}={new}")
 
 
 def _choice_error(key: str, value: object, valid: list[str] | tuple[str, ...]) -> ConfigError:
