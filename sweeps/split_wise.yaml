@@ -1,7 +1,9 @@
 # @package _global_
 # Paper Table "split_wise_analysis": OLS_l of Bezier / Mask / Fusion on the five splits
 # (camera only, ±50 m; five trainings).
-#   python -m topomask.run sweeps=split_wise   (same trainings as: python -m topomask.run -m split=original,near,farA,farB,farC)
+#   python -m topomask.run sweeps=split_wise
+# Same trainings as `python -m topomask.run -m sensor=camera split=original,near,farA,farB,farC`; not as
+# `-m split=...` alone, which trains the CPU recipe's camera + LiDAR (the sensor is a training key, so other runs).
 sweep_name: split_wise
 hydra:
   mode: MULTIRUN

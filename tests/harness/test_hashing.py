@@ -40,6 +40,8 @@ def test_the_same_training_is_shared_between_tables() -> None:
     assert split_wise["original"] == sensor[("original", "camera", "r50")] == camera_default != _hashes()[0]
     assert split_wise["near"] == sensor[("near", "camera", "r50")]
     assert thresholds == {camera_default}
+    # what sweeps/split_wise.yaml says: its trainings are `-m sensor=camera split=...`'s, not `-m split=...`'s
+    assert split_wise["near"] == _hashes("sensor=camera", "split=near")[0] != _hashes("split=near")[0]
 
 
 def test_override_order_and_explicit_defaults_do_not_matter() -> None:
