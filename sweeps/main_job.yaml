@@ -13,7 +13,7 @@ hydra:
       seed: 0,1,2
 report:
   name: main_job
-  caption: The main job over seeds 0-2 (CPU recipe, original split, held-out val, v1.1), mean ± std
+  caption: The main job over seeds 0-2 (CPU recipe, held-out val, v1.1), mean ± std
   rows: [output_type]
   columns: [metric]
   where: {topology: v1.1, metric: [DET_l, DET_l_ch, TOP_ll, OLS_l, IoU_lane]}

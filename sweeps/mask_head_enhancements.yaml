@@ -11,7 +11,7 @@ hydra:
       experiment: enh_base,enh_aux_bezier,enh_ml1m,enh_bda
 report:
   name: mask_head_enhancements
-  caption: Mask-head enhancements on the original split (mask head, remapped TOP_ll)
+  caption: Mask-head enhancements (mask head, remapped TOP_ll)
   paper_label: "table: mask_head_enhancements"
   fields: {method: "choice:experiment"}
   rows: [method]

@@ -12,7 +12,7 @@ hydra:
       split: near
 report:
   name: metric_modes
-  caption: Flawed (V1.1) vs remapped vs fixed TOP_ll on the Near split
+  caption: Flawed (V1.1) vs remapped vs fixed TOP_ll
   paper_label: "table: near_split_remapped_comparison"
   rows: [output_type]
   columns: [topology, metric]

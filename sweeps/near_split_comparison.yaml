@@ -11,7 +11,7 @@ hydra:
       split: near
 report:
   name: near_split_comparison
-  caption: Near split (geographically disjoint), V1.1 metric with score remapping
+  caption: Geographically disjoint split, V1.1 metric with score remapping
   paper_label: "table: near_split_remapped"
   rows: [output_type]
   columns: [metric]

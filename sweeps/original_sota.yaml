@@ -15,7 +15,7 @@ hydra:
       te: "on"               # quoted: YAML reads a bare on as true
 report:
   name: original_sota
-  caption: Original split (geographically overlapping), camera only, V1.1 metric with traffic elements (OLS)
+  caption: Geographically overlapping split, V1.1 metric with traffic elements (OLS)
   paper_label: "tab: sota_camera_only_subsetA"
   rows: [output_type]
   columns: [metric]

@@ -13,7 +13,7 @@ hydra:
       split: original,near,farA,farB,farC
 report:
   name: split_wise
-  caption: OLS_l generalisation across geographic splits (camera, ±50 m, remapped TOP_ll)
+  caption: OLS_l generalisation across geographic splits (remapped TOP_ll)
   paper_label: "table: split_wise_analysis"
   fields: {split: split.name}
   rows: [output_type]

@@ -38,6 +38,7 @@ from topomask.harness.tables import (
     pivot,
     quoted_values,
     row_texts,
+    title,
 )
 from topomask.harness.tracking import log_sweep_report, tracker_nodes
 from topomask.harness.validate import ConfigError, check_renamed, group_options
@@ -120,6 +121,7 @@ def build_table(
     mean, std = pivot(spec, agg, expected_values(spec, cells))
     texts = row_texts(spec, agg, mean.index) if spec.text_columns else None
     stem = out_dir / spec.name
+    heading = title(spec, cells)  # the caption and the setting the cells ran in (their resolved configs)
     line = None
     if provenance:
         commits = ", ".join(record_commits(cells, records)) or "none"
@@ -130,9 +132,10 @@ def build_table(
     paths = {
         "csv": write_bytes_atomic(stem.with_suffix(".csv"), (head("#") + to_csv(agg)).encode()),
         "tex": write_bytes_atomic(stem.with_suffix(".tex"), (head("%") + to_latex(spec, mean, std, texts)).encode()),
-        "md": write_bytes_atomic(stem.with_suffix(".md"), (to_markdown(spec, mean, std, texts) + tail).encode()),
+        "md": write_bytes_atomic(stem.with_suffix(".md"),
+                                 (to_markdown(spec, mean, std, texts, heading) + tail).encode()),
     }
-    paths["png"] = bar_chart(spec, mean, std, stem.with_suffix(".png"), line)
+    paths["png"] = bar_chart(spec, mean, std, stem.with_suffix(".png"), line, heading)
     if figures:
         try:
             pictures = _figures(spec, cells, out_dir, figures)

@@ -205,15 +205,17 @@ def footnotes(spec: TableSpec) -> list[str]:
     return notes + list(spec.notes)
 
 
-def to_markdown(spec: TableSpec, mean: pd.DataFrame, std: pd.DataFrame, texts: pd.DataFrame | None = None) -> str:
+def to_markdown(spec: TableSpec, mean: pd.DataFrame, std: pd.DataFrame, texts: pd.DataFrame | None = None,
+                title: str | None = None) -> str:
     """A GitHub Markdown table: **best**, <u>second</u>, quoted rows marked †; ``texts`` (from
-    :func:`topomask.harness.tables.row_texts`) become left-aligned, unranked columns after the values."""
+    :func:`topomask.harness.tables.row_texts`) become left-aligned, unranked columns after the values. Headed by
+    ``title`` (:func:`topomask.harness.tables.title`: the caption and the cells' setting), else the caption."""
     rank = ranks(spec, mean)
     digits = _column_decimals(spec, mean)
     columns = [" / ".join(spec.label(v) for v in (c if isinstance(c, tuple) else (c,))) for c in mean.columns]
     text_names = [] if texts is None else list(texts.columns)
     header = _row_header(spec, latex=False)
-    lines = [f"**{spec.caption}**" + (f" (paper: `{spec.paper_label}`)" if spec.paper_label else ""), ""]
+    lines = [f"**{title or spec.caption}**" + (f" (paper: `{spec.paper_label}`)" if spec.paper_label else ""), ""]
     lines.append("| " + " | ".join([header, *columns, *(spec.label(n) for n in text_names)]) + " |")
     lines.append("|" + "---|" + "---:|" * len(columns) + "---|" * len(text_names))
     for i, label in enumerate(_row_labels(spec, mean.index, latex=False)):
@@ -235,21 +237,66 @@ def to_markdown(spec: TableSpec, mean: pd.DataFrame, std: pd.DataFrame, texts: p
     return "\n".join(lines) + "\n"
 
 
+def head_and_legend(fig: Any, text: str, handles: list[Any], labels: list[str]) -> tuple[Any, Any]:
+    """Title ``text`` and a legend of ``handles`` / ``labels`` at the top of ``fig``, each inside its width, then the
+    panels laid out in the height left below them; returns the (title, legend) artists.
+
+    The title is wrapped at the widest line that fits; the legend takes the most columns that fit (fewest rows),
+    then as few as give the same number of rows (none half empty)."""
+    renderer = fig.canvas.get_renderer()
+    heading, top = _fitted_title(fig, text, renderer)
+    to_figure = fig.transFigure.inverted()
+
+    def place(ncols: int) -> tuple[Any, Any]:
+        legend = fig.legend(handles, labels, fontsize=7, ncols=ncols, loc="upper center",
+                            bbox_to_anchor=(0.5, top - 0.01), frameon=False)
+        return legend, legend.get_window_extent(renderer).transformed(to_figure)
+
+    count = max(len(labels), 1)
+    for ncols in range(count, 0, -1):
+        legend, box = place(ncols)
+        if ncols == 1 or (box.x0 >= 0.0 and box.x1 <= 1.0):
+            break
+        legend.remove()
+    balanced = math.ceil(count / math.ceil(count / ncols))
+    if balanced != ncols:
+        legend.remove()
+        legend, box = place(balanced)
+    fig.tight_layout(rect=(0, 0, 1, box.y0 - 0.01))
+    return heading, legend
+
+
+def _fitted_title(fig: Any, text: str, renderer: Any, fontsize: float = 9.0) -> tuple[Any, float]:
+    """Put ``text`` at the top of the figure as its title, wrapped at the widest line length that fits the figure's
+    width (10 characters at the least); returns the title and its bottom edge in figure coordinates (0 = bottom,
+    1 = top). A figure text, not a ``suptitle``: ``tight_layout`` leaves room for a suptitle by itself, which would
+    count the title twice below."""
+    import textwrap
+
+    for width in range(max(len(text), 10), 9, -1):
+        heading = fig.text(0.5, 0.98, textwrap.fill(text, width), fontsize=fontsize, ha="center", va="top")
+        box = heading.get_window_extent(renderer).transformed(fig.transFigure.inverted())
+        if width == 10 or (box.x0 >= 0.0 and box.x1 <= 1.0):
+            break
+        heading.remove()
+    return heading, float(box.y0)
+
+
 def to_csv(agg: pd.DataFrame) -> str:
     """Tidy long format: one line per (row fields, column fields) with mean, std, n (x100 values)."""
     return agg.to_csv(index=False, float_format="%.4f")
 
 
-def bar_chart(spec: TableSpec, mean: pd.DataFrame, std: pd.DataFrame, path: Path, description: str | None = None
-              ) -> Path:
+def bar_chart(spec: TableSpec, mean: pd.DataFrame, std: pd.DataFrame, path: Path, description: str | None = None,
+              title: str | None = None) -> Path:
     """Grouped bars: one group per column, one bar per measured row, std as error bars; ``description`` (e.g. the
-    command and commits that made it) goes into the PNG's ``Description`` text chunk.
+    command and commits that made it) goes into the PNG's ``Description`` text chunk; ``title`` (default: the
+    caption) heads the figure.
 
     Columns whose metrics have different scales (e.g. percentages next to keyframe counts) get one
-    panel each with its own y axis, labelled by the scale.
+    panel each with its own y axis, labelled by the scale. The title is wrapped and the legend given as many rows
+    as it takes for both to fit inside the figure's width; the panels get the height left below them.
     """
-    import textwrap
-
     import matplotlib
 
     matplotlib.use("Agg")
@@ -276,11 +323,8 @@ def bar_chart(spec: TableSpec, mean: pd.DataFrame, std: pd.DataFrame, path: Path
         scale = scales[columns[0]]
         ax.set_ylabel("score (x100)" if scale == 100.0 else ("value" if scale == 1.0 else f"value (x{scale:g})"))
         ax.grid(axis="y", alpha=0.3)
-    fig.suptitle(textwrap.fill(spec.caption, 80), fontsize=9)
     handles, labels = axes[0][0].get_legend_handles_labels()
-    fig.legend(handles, labels, fontsize=7, ncols=min(len(rows), 5), loc="upper center", bbox_to_anchor=(0.5, 0.93),
-               frameon=False)
-    fig.tight_layout(rect=(0, 0, 1, 0.86))
+    head_and_legend(fig, title or spec.caption, handles, labels)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120, metadata={"Description": description} if description else None)
     plt.close(fig)

@@ -15,7 +15,7 @@ are then extra rows after the learned ones, whatever ``where`` says about ``outp
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -136,6 +136,55 @@ def cell_fields(spec: TableSpec, cell: Cell) -> dict[str, Any]:
         else:
             out[name] = OmegaConf.select(cell.cfg, path, default=None)
     return out
+
+
+DATA_LABELS: dict[str, str] = {
+    "synthetic": "synthetic world",
+    "synthetic_tiny": "tiny synthetic world",
+    "openlane_v2": "OpenLane-V2",
+    "av2_logs": "Argoverse 2 logs",
+}
+"""How a table's title names the data (``data.name``); another name is shown as it is."""
+
+
+def _sensor_label(cfg: DictConfig) -> str | None:
+    sensor = cfg.get("sensor")
+    if sensor is None:
+        return None
+    return "camera + LiDAR" if sensor.get("use_lidar") else "camera"
+
+
+def _range_label(cfg: DictConfig) -> str | None:
+    x_m = OmegaConf.select(cfg, "range.x_m", default=None)
+    return None if x_m is None else f"±{max(abs(float(v)) for v in x_m):g} m"
+
+
+def setting(cells: Sequence[Cell]) -> str:
+    """The setting every cell of a table ran in, read from the cells' resolved configs (not from the caption, which
+    follows the paper's): the data, and for cells that train or score a model the sensors and the perception range
+    (x half-extent, as the paper's captions give it), then the split; each only where all cells share it (what
+    varies is one of the table's own axes). E.g. ``"synthetic world, camera + LiDAR, ±50 m, near split"``; a table
+    of split statistics (every cell ``task=prepare``) states the data and split only. Empty for no cells."""
+    if not cells:
+        return ""
+    models = any(cell.cfg.get("task") != "prepare" for cell in cells)
+    parts: list[Callable[[DictConfig], str | None]] = [
+        lambda cfg: DATA_LABELS.get(str(cfg.data.get("name")), str(cfg.data.get("name"))),
+        *([_sensor_label, _range_label] if models else []),
+        lambda cfg: f"{cfg.split.get('name')} split",
+    ]
+    shown = []
+    for part in parts:
+        values = {part(cell.cfg) for cell in cells}
+        if len(values) == 1 and None not in values:
+            shown.append(values.pop())
+    return ", ".join(str(v) for v in shown)
+
+
+def title(spec: TableSpec, cells: Sequence[Cell]) -> str:
+    """A table's title: its caption, then (after a dash) the :func:`setting` its cells ran in."""
+    where = setting(cells)
+    return f"{spec.caption} — {where}" if where else spec.caption
 
 
 def record_rows(metrics: Mapping[str, Any], kind: str) -> list[dict[str, Any]]:
