@@ -12,8 +12,8 @@ forward only and forward + backward (wall clock, and process CPU time of forward
 processes on a shared machine disturb less; each the minimum over ``--repeats`` runs after a warm-up), and
 prints the speed-up over ``naive`` and the peak memory of one forward + backward (CPU: growth of the
 process's max RSS, each method in a fresh subprocess; CUDA: ``torch.cuda.max_memory_allocated``).
-The rig is the real AV2 calibration of log 7fab2350 when ``../shared/data/av2-api-testdata`` is present,
-else a generic 7-camera ring.
+The rig is the real AV2 calibration of log 7fab2350 when av2-api's real test logs are present
+(``docs/reference/data-formats.md``, "Real test data"), else a generic 7-camera ring.
 
 Usage::
 

@@ -3,10 +3,10 @@
     python benchmarks/evaluate_speed.py --setup-devkit        # once: side venv with the devkit's pins
     python benchmarks/evaluate_speed.py [--frames 200]
 
-The case is generated in the reference fixtures' format (../shared/fixtures/olv2-reference): about
-45 GT lanes (30-60), 150 predictions (100-200), ~44 successor edges and ~3.4 traffic elements per
-frame. The devkit runs unmodified in a side venv (NumPy 1.23.5, installed with --no-deps; it is not
-a project dependency) via benchmarks/_devkit_runner.py, without its F-score (see that file).
+The case is generated in the format of the devkit's reference cases (docs/reference/openlane-v2-metrics.md,
+"Reference cases"): about 45 GT lanes (30-60), 150 predictions (100-200), ~44 successor edges and ~3.4
+traffic elements per frame. The devkit runs unmodified in a side venv (NumPy 1.23.5, installed with --no-deps;
+it is not a project dependency) via benchmarks/_devkit_runner.py, without its F-score (see that file).
 Printed: wall times, the speed-up ratio, metric agreement, worker scaling, and the evaluator's own
 peak heap (tracemalloc, inputs excluded) at two dataset sizes, which shows it streams per frame.
 """

@@ -13,9 +13,10 @@ Run from the repository root::
 
     .venv/bin/python benchmarks/lane_shape_stats.py [--default-logs N] [--frames-per-log F]
 
-Real frames come from ``../shared/data/av2-api-testdata``; the synthetic frames from the ``tiny``
-preset (one log per city, like ``topomask.raster.report.synth_gt``) and, with ``--default-logs N``,
-from N logs per city of the ``default`` preset, written with minimal sensors into a temporary folder.
+Real frames come from av2-api's real test logs where present (``docs/reference/data-formats.md``, "Real test
+data"; the column is left out otherwise); the synthetic frames from the ``tiny`` preset (one log per city,
+like ``topomask.raster.report.synth_gt``) and, with ``--default-logs N``, from N logs per city of the ``default``
+preset, written with minimal sensors into a temporary folder.
 """
 
 from __future__ import annotations

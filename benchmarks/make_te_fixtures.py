@@ -5,11 +5,11 @@
     .venv/bin/python benchmarks/make_te_fixtures.py --out DIR [--devkit-venv PATH]
 
 Each case is a folder ``<case>/{gt.pkl, pred.pkl, case.json, official_v11.json, official_remap.json,
-official_fixed.json}`` in the layout of ``../shared/fixtures/olv2-reference`` (its README): the GT as the devkit's
-``collect()`` writes it (11 float32 points per centerline, ``traffic_element`` boxes float32 (2, 2) in
-front-camera pixels, int8 ``topology_lclc`` / ``topology_lcte``), the submission as its ``check_results``
-accepts it, and what the **unmodified** devkit (``openlanev2==2.1.0``, NumPy 1.23.5, in its side venv, through
-``benchmarks/_devkit_runner.py``) returns for it in three topology modes:
+official_fixed.json}`` in the layout of the devkit's reference cases (``docs/reference/openlane-v2-metrics.md``,
+"Reference cases"): the GT as the devkit's ``collect()`` writes it (11 float32 points per centerline,
+``traffic_element`` boxes float32 (2, 2) in front-camera pixels, int8 ``topology_lclc`` / ``topology_lcte``), the
+submission as its ``check_results`` accepts it, and what the **unmodified** devkit (``openlanev2==2.1.0``,
+NumPy 1.23.5, in its side venv, through ``benchmarks/_devkit_runner.py``) returns for it in three topology modes:
 
 * ``official_v11.json``: as shipped (ranking threshold 0.5, penalty 0.5 + eps32);
 * ``official_remap.json``: every predicted topology confidence (lclc and lcte) remapped P -> P + 1[P > 0.05];
@@ -531,7 +531,7 @@ def devkit_score(python: Path, gt_path: Path, pred_path: Path) -> dict[str, Any]
 
 
 def official_json(scores: dict[str, Any], variant: str) -> dict[str, Any]:
-    """A reference JSON in the layout of ../shared/fixtures/olv2-reference (no F-score: the runner stubs it)."""
+    """A reference JSON in the reference cases' layout (no F-score: the runner stubs it)."""
     keys = ("frames", "DET_l", "TOP_ll", "DET_t", "TOP_lt", "OLS", "DET_l_ch")
     out = {k: scores[k] for k in keys}
     out["OLS_l"] = (scores["DET_l"] + scores["DET_l_ch"] + math.sqrt(scores["TOP_ll"])) / 3

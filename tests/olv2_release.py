@@ -4,8 +4,8 @@ Written from the devkit's *documented* format, independently of ``topomask.gt.fo
 not share, so that a test reading this release checks our reader against the format rather than against our
 own writer). Sources: OpenDriveLab/OpenLane-V2 ``data/README.md`` ("Hierarchy", "Meta Data", "Annotations"),
 the output of its ``tutorials/Centerline.ipynb`` on the sample frame (train, 00492, 315970276749927222),
-``openlanev2/centerline/preprocessing/collect.py`` and ``dataset/frame.py`` (read, not copied), and
-``../shared/notes/data-and-splits.md`` sections 1 and 4.3-4.4.
+``openlanev2/centerline/preprocessing/collect.py`` and ``dataset/frame.py`` (read, not copied), summarised in
+``docs/reference/data-formats.md`` ("OpenLane-V2 release layout" to "Collected pickles", "Argoverse 2 sensor logs").
 
 Layout (``build_release``)::
 
@@ -539,9 +539,9 @@ def write_split_file(path: Path, assignment: Mapping[str, Iterable[str]], releas
     """Write a geographic split JSON in the TopoMaskV3 fork's format and return its path.
 
     The fork's ``data/Subset-A-<split>/data_dict_subset_A_<split>.json`` (artest08/OpenLane-V2, branch
-    ``different_splits``; notes section 2.1-2.2): the data_dict format dumped with ``indent=4``, always with the
-    three keys (far splits have ``"test": {}``), each segment whole with its release frames, wherever in the
-    release it lies.
+    ``different_splits``; ``docs/reference/data-formats.md``, "The geographic splits (TopoMaskV3 fork)"): the
+    data_dict format dumped with ``indent=4``, always with the three keys (far splits have ``"test": {}``), each
+    segment whole with its release frames, wherever in the release it lies.
 
     Args:
         path: the file to write (parents created).

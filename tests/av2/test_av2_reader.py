@@ -60,7 +60,8 @@ def test_known_facts_of_log_7fab(calibrated_log: Path) -> None:
     assert sum(ln.is_intersection for ln in lanes) == 73
     ids = {ln.id for ln in lanes}
     dangling = sum(s not in ids for ln in lanes for s in ln.successors)
-    assert dangling == 21  # successor references leaving the cropped map (notes §4.2)
+    # successor references leaving the cropped map (docs/reference/data-formats.md, "Argoverse 2 maps")
+    assert dangling == 21
 
 
 def test_real_midlines_lie_between_the_boundaries(calibrated_log: Path) -> None:

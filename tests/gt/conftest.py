@@ -13,7 +13,7 @@ from topomask.gt import build_dataset
 SHARED = Path(__file__).resolve().parents[2] / ".." / "shared"
 AV2_TESTDATA = SHARED / "data" / "av2-api-testdata"
 OPENLANE_DICT = SHARED / "data" / "openlane-v2-split-defs" / "data_dict_subset_A.json"
-SEGMENT_OF_LOG = {  # notes/data-and-splits.md §5.1
+SEGMENT_OF_LOG = {  # docs/reference/data-formats.md, "Real test data"
     "7fab2350-7eaf-3b7e-a39d-6937a4c1bede": ("val", "10073"),
     "adcf7d18-0510-35b0-a2fa-b4cea13a6d76": ("train", "00469"),
     "3b3570b4-7b0b-3268-a571-b0889dbf40b6": ("val", "10037"),

@@ -1,4 +1,4 @@
-"""Hand-computed cases for each rule of the spec (../shared/specs/metrics.md)."""
+"""Hand-computed cases for each rule of the OpenLane-V2 metrics (docs/reference/openlane-v2-metrics.md)."""
 
 import numpy as np
 import pytest

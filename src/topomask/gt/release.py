@@ -15,7 +15,7 @@ keys, dtypes and point intervals, and a frame without ``annotation`` (the public
 :func:`resplit` re-assigns a release's frames to the geographic splits of the TopoMaskV3 authors' split JSONs
 (``data/Subset-A-<split>/data_dict_subset_A_<split>.json`` of artest08/OpenLane-V2, branch ``different_splits``:
 the data_dict format, whole segments re-assigned regardless of their release part; see
-``../shared/notes/data-and-splits.md`` section 2).
+``docs/reference/data-formats.md``, "The geographic splits (TopoMaskV3 fork)").
 
 :func:`write_release_tree` writes our own frames (synthetic or built from AV2 logs) in the official layout.
 """

@@ -3,7 +3,7 @@ the ``running.json`` / ``failed.json`` markers that ``report --status`` reads.
 
 Metrics are nested ``metrics[output_type][topology_mode][metric] = value`` with values as the
 evaluator returns them (fractions in [0, 1]); reports scale them x100. The records, not logger
-files, feed the tables (``../shared/notes/harness-and-style.md`` §0.5).
+files, feed the tables (``docs/reference/peer-codebases.md``, "Run records are the source of truth").
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@ Values are already scaled (x100) by :mod:`topomask.harness.tables`; every cell s
 ``mean ± std`` when several seeds were aggregated, ``--`` when missing (``--allow-partial``).
 Best and second best are ranked per column (within ``group_rows_by`` groups) on the values rounded
 to the displayed precision with dense ranking, so visually tied cells share the style and the
-next value is still underlined (``../shared/notes/harness-and-style.md`` §4.1). LaTeX is emitted
+next value is still underlined (``docs/reference/peer-codebases.md``, "Tables: ranking and LaTeX"). LaTeX is emitted
 with pandas' Styler (``hrules=True``: booktabs rules) as a bare ``tabular``, so the paper's float,
 ``\\scalebox`` and caption stay hand-written.
 """

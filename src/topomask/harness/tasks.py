@@ -1,6 +1,6 @@
 """The train / eval / prepare / predict tasks behind ``python -m topomask.run``.
 
-Contract (``../shared/notes/harness-and-style.md`` §2.3, DomainBed's done-file pattern):
+Contract (``docs/reference/peer-codebases.md``, "Skip and resume": DomainBed's done-file pattern):
 
 * prepare: the dataset and its GT are built or reused by ``pipeline.prepare``; the split
   statistics are recorded in ``<runs>/prepare/<data key>/final_metrics.json``.

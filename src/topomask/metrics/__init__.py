@@ -6,8 +6,8 @@ Public API::
     metrics = evaluate("gt.pkl", "pred.pkl", topology="v1.1")       # or dicts in memory
     by_mode = evaluate_modes(gt, pred, ("v1.1", "remapped", "fixed"))
 
-Metrics (``../shared/specs/metrics.md``): ``DET_l`` (relaxed Fréchet AP at 1/2/3 m), ``DET_l_ch``
-(relaxed Chamfer AP at 0.5/1.0/1.5 m), ``TOP_ll`` (in the chosen topology mode),
+Metrics (their rules and edge cases: ``docs/reference/openlane-v2-metrics.md``): ``DET_l`` (relaxed Fréchet AP
+at 1/2/3 m), ``DET_l_ch`` (relaxed Chamfer AP at 0.5/1.0/1.5 m), ``TOP_ll`` (in the chosen topology mode),
 ``OLS_l = (DET_l + DET_l_ch + sqrt(TOP_ll)) / 3``, and with traffic elements in the GT ``DET_t``,
 ``TOP_lt``, ``OLS``.
 """

@@ -4,8 +4,8 @@ Why: every ranking in the official OpenLane-V2 evaluator (per-frame matching ord
 detection ranking, per-vertex topology ranking) is ``np.argsort(-x)``, an *unstable* introsort.
 Where confidences tie, its result depends on the NumPy version; the official devkit pins
 ``numpy<1.24`` and the reference outputs were made with NumPy 1.23.5
-(``../shared/specs/metrics.md`` §8). NumPy >= 1.25 dispatches ``argsort`` to SIMD sorts on AVX-512
-machines and orders ties differently. So topomask carries the NumPy 1.23 algorithm
+(``docs/reference/openlane-v2-metrics.md``, "Ties and numerics"). NumPy >= 1.25 dispatches ``argsort`` to
+SIMD sorts on AVX-512 machines and orders ties differently. So topomask carries the NumPy 1.23 algorithm
 (``numpy/core/src/npysort/quicksort.cpp``: median-of-3 quicksort, insertion sort for partitions
 of at most 16 elements (``pr - pl <= 15``), heapsort when the recursion depth exceeds ``2 * floor(log2(n))``),
 re-implemented here with numba, and therefore reproduces the devkit's tie order on any machine

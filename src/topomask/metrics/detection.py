@@ -1,6 +1,6 @@
 """Detection matching and the 11-point interpolated AP of the OpenLane-V2 devkit (V1.1).
 
-Spec: ``../shared/specs/metrics.md`` §2 (devkit ``_tpfp``, ``_AP``, ``_pr_curve``).
+Rules: ``docs/reference/openlane-v2-metrics.md``, "Detection AP" (devkit ``_tpfp``, ``_AP``, ``_pr_curve``).
 
 Matching is the VectorMapNet rule: each prediction looks only at its single nearest GT (first
 minimum along the GT axis, as ``np.argmin``); predictions are visited by descending confidence and

@@ -1,6 +1,6 @@
 """Pairwise lane and traffic-element distances, as the OpenLane-V2 devkit defines them.
 
-Spec: ``../shared/specs/metrics.md`` §1 (devkit ``centerline/evaluation/distance.py``).
+Rules: ``docs/reference/openlane-v2-metrics.md``, "Distances" (devkit ``centerline/evaluation/distance.py``).
 
 * Chamfer: ``0.5 * (mean_p min_g |p - g| + mean_g min_p |g - p|)``, 3-D Euclidean between points;
   a GT polyline whose first and last points are equal loses its last point first.

@@ -1,8 +1,9 @@
 """The OpenLane-V2 centerline evaluator: DET_l, DET_l_ch, TOP_ll, OLS_l (+ DET_t, TOP_lt, OLS).
 
 Identical in its numbers to the official devkit (``openlanev2==2.1.0``, metric V1.1) and to the
-TopoBDA / TopoMaskV3 authors' ``DET_l_ch`` / ``OLS_l`` (``../shared/specs/metrics.md`` §6); adds the
-``remapped`` and ``fixed`` topology modes (§7).
+TopoBDA / TopoMaskV3 authors' ``DET_l_ch`` / ``OLS_l`` (``docs/reference/openlane-v2-metrics.md``, "The
+authors' DET_l_ch and OLS_l"); adds the ``remapped`` and ``fixed`` topology modes (same file, "Topology
+modes").
 
 It streams: each frame is validated, measured and reduced to a few small arrays (matches and
 confidences per threshold, per-vertex topology APs) before the next is read, so memory beyond the

@@ -1,6 +1,6 @@
 """Loading and validating OpenLane-V2 ground truth and submissions.
 
-Formats: ``../shared/specs/metrics.md`` §0 (devkit ``collect.py`` output and ``check.py`` rules).
+Formats: ``docs/reference/openlane-v2-metrics.md``, "Inputs" (devkit ``collect.py`` output and ``check.py`` rules).
 
 Every error is an :class:`EvaluationInputError` naming the source file (when there is one), the
 frame token, the instance id and what was expected. Nothing is dropped silently: a frame or an

@@ -1,7 +1,7 @@
 """TOP_ll / TOP_lt: per-vertex link-prediction AP over matched vertices, in three modes.
 
-Spec: ``../shared/specs/metrics.md`` §4 and §7 (devkit ``_mAP_topology_lclc``, ``_AP_directerd``,
-``_AP_undirecterd``, ``_average_precision_per_vertex``).
+Rules: ``docs/reference/openlane-v2-metrics.md``, "TOP_ll and TOP_lt" and "Topology modes" (devkit
+``_mAP_topology_lclc``, ``_AP_directerd``, ``_AP_undirecterd``, ``_average_precision_per_vertex``).
 
 For each frame and matching threshold an (L, M) score matrix S over the GT vertices is built:
 where both ends are matched, S holds the predicted confidence between their predictions; elsewhere

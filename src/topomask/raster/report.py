@@ -7,7 +7,8 @@ Run from the repository root::
 
 The tables replace the text between ``<!-- oracle:NAME:start -->`` and ``<!-- oracle:NAME:end -->``
 markers in the document (written atomically); the figures go to ``docs/raster/*.png``. Real AV2
-frames come from ``../shared/data/av2-api-testdata`` through ``topomask.gt`` when both are present.
+frames come from av2-api's real test logs through ``topomask.gt`` when both are present (where they are looked
+for and where they come from: ``docs/reference/data-formats.md``, "Real test data").
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """Write Argoverse 2 sensor-log files, byte-format-compatible with the real ones.
 
-Checked against the real logs in ``shared/data/av2-api-testdata``: uncompressed Feather V2 with
-pandas metadata; poses ``timestamp_ns`` int64 + ``qw qx qy qz tx_m ty_m tz_m`` float64;
+Checked against the real AV2 test logs (``docs/reference/data-formats.md``, "Real test data"): uncompressed
+Feather V2 with pandas metadata; poses ``timestamp_ns`` int64 + ``qw qx qy qz tx_m ty_m tz_m`` float64;
 extrinsics ``sensor_name`` + the same float64 columns (sensor->ego); intrinsics ``fx_px fy_px
 cx_px cy_px k1 k2 k3`` float64 and ``height_px width_px`` uint16; LiDAR ``x y z`` float16 (ego
 frame), ``intensity laser_number`` uint8, ``offset_ns`` int32; map JSON with AV2's key order

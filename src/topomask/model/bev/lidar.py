@@ -1,8 +1,8 @@
 """LiDAR branch: voxelise ``(x, y, z, intensity)`` sweeps on the BEV voxel grid and encode a dense voxel volume.
 
 The paper uses SECOND (Yan et al. 2018) as the LiDAR encoder (supplementary "LiDAR Fusion Pipeline"). SECOND
-needs spconv, whose CPU backward is broken on current torch (``shared/notes/environment.md``), so this is a
-pure-PyTorch encoder. How it differs from SECOND:
+needs spconv, whose CPU backward is broken on current torch (``docs/reference/peer-codebases.md``, "SECOND and
+spconv"), so this is a pure-PyTorch encoder. How it differs from SECOND:
 
 * **Voxel feature encoder.** SECOND's "simple VFE" averages the points of a voxel (at most 5 per voxel, 4-d
   input). Ours keeps every point and uses a PointPillars/VoxelNet-style learnt encoder: each point gets
