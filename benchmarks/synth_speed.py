@@ -2,8 +2,8 @@
 against a fixed-step ray-marching baseline (same rays, ratio printed), (``--world``) the time
 and disk size of generating the whole default world, and (``--reuse``) how long ``generate_world``
 takes to return a finished tiny world from the cache and to reject an unwritable cache folder (the
-timings ``tests/synth/test_synth_world.py`` asserted before issue 13; the tests now check that no city
-is built instead).
+timings ``tests/synth/test_synth_world.py`` used to assert; the tests now check that no city is built
+instead).
 
     .venv/bin/python benchmarks/synth_speed.py [--keyframes 32] [--world] [--workers 2] [--reuse]
 

@@ -1,5 +1,5 @@
-"""The committed findings reproduce (issue 15), checked the way a user checks them on another machine:
-``python -m topomask.findings conf/findings/cpu.yaml --verify CELL`` reruns the cheapest cell of
+"""The committed findings reproduce (docs/harness.md, "Scales and findings"), checked the way a user checks them on
+another machine: ``python -m topomask.findings conf/findings/cpu.yaml --verify CELL`` reruns the cheapest cell of
 ``reports/cpu/manifest.json`` by its own command in an empty folder and compares it with the manifest
 (:mod:`topomask.harness.verify`).
 

@@ -1,13 +1,14 @@
-# The paper's seven findings (issue 15) as effects measured at CPU scale: which sweeps to run (with the cuts the
-# compute budget forces), and per claim the effects, each a signed sum of table cells (mean over seeds) that the
-# claim says is > 0, next to the same effect computed from the paper's table numbers (x100, as the tables print).
+# The paper's seven findings (docs/harness.md, "Scales and findings") as effects measured at CPU scale: which
+# sweeps to run (with the cuts the compute budget forces), and per claim the effects, each a signed sum of table
+# cells (mean over seeds) that the claim says is > 0, next to the same effect computed from the paper's table
+# numbers (x100, as the tables print).
 # Run (and, rerun after a kill, resume) every sweep below through the harness, then write reports/cpu/ (tables,
 # FINDINGS.md, manifest.json):
 #   python -m topomask.findings conf/findings/cpu.yaml
 #   python -m topomask.report --findings conf/findings/cpu.yaml
 # Each sweep below runs as  python -m topomask.run sweeps=<name> +scale=cpu seed=0,1,2 <its overrides>.
-# Table names (T1-T7 main paper, S1-S7 supplementary, in the order of ../shared/paper/topomaskv3-paper.tex) as
-# issue 15 uses them; every paper_source names the table's \label (= the sweep's report.paper_label).
+# Table names: T1-T7 are the main paper's tables and S1-S7 the supplementary's, numbered in the order the paper
+# prints them; every paper_source names the table's \label (= the sweep's report.paper_label).
 scale: cpu
 seeds: [0, 1, 2]
 # The CPU kind (topomask.harness.machine.cpu_kind) of the records made before records named theirs: every cell

@@ -1,6 +1,7 @@
-# Traffic-element branch on (issue 16): a DAB-DETR detector with DN-DETR denoising queries on the front camera,
-# with its own backbone, and the TopoNet-style lane-TE topology head; the losses L_t (DAB-DETR) and L_lt (TopoNet)
-# join the lane losses as L_total = L_l + L_t + L_ll + L_lt. Keys: topomask.lit.factory.te_branch_from_config.
+# Traffic-element branch on (docs/traffic-elements.md, "The traffic-element branch (`te=on`)"): a DAB-DETR
+# detector with DN-DETR denoising queries on the front camera, with its own backbone, and the TopoNet-style lane-TE
+# topology head; the losses L_t (DAB-DETR) and L_lt (TopoNet) join the lane losses as
+# L_total = L_l + L_t + L_ll + L_lt. Keys: topomask.lit.factory.te_branch_from_config.
 enabled: true
 # detector size: tiny (CPU runs, the overfit test) | paper (ResNet50, DAB-DETR's 256 / 6 / 6 / 8 / 2048,
 # TopoNet's 100 traffic-element queries); `te.size=paper` selects it

@@ -1,7 +1,8 @@
 """The committed ``reports/cpu/`` regenerates byte for byte from its own ``manifest.json`` in a checkout without run
-folders (issue 15's determinism rule for committed reports): ``findings --restore`` writes the records the manifest
-holds, ``report --findings`` rewrites every table, ``FINDINGS.md`` and the manifest, and the text files are the
-committed bytes. This also catches a report renderer changed without regenerating the committed report.
+folders (docs/harness.md, "Scales and findings": regenerating from the same records gives the same bytes):
+``findings --restore`` writes the records the manifest holds, ``report --findings`` rewrites every table,
+``FINDINGS.md`` and the manifest, and the text files are the committed bytes. This also catches a report renderer
+changed without regenerating the committed report.
 
 PNGs are compared for presence only: their bytes depend on the installed matplotlib, which ``pyproject.toml`` does not
 pin."""

@@ -1,4 +1,4 @@
-"""``data=openlane_v2`` end to end on miniature releases in the official layout (issue 14's acceptance).
+"""``data=openlane_v2`` end to end on miniature releases in the official layout (docs/real-data.md).
 
 The releases come from ``tests/olv2_release.py``, written from the devkit's documented format (seven cameras at
 the real AV2 sizes, the sample frame's field names and values), never from our writer; one of them is also

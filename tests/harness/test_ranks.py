@@ -1,5 +1,6 @@
-"""Ranks > 0 (issue 13): a process that the environment makes a DDP rank > 0 trains but writes no record, no
-attempts file and no prepared data; it waits for rank 0's data and gives up when rank 0's prepare failed.
+"""Ranks > 0 (docs/cluster.md, "Multi-GPU DDP jobs"): a process that the environment makes a DDP rank > 0 trains but
+writes no record, no attempts file and no prepared data; it waits for rank 0's data and gives up when rank 0's
+prepare failed.
 
 The rank comes from ``RANK`` or, under SLURM with several tasks, ``SLURM_PROCID``
 (:func:`topomask.harness.tasks.global_rank`). On the toy pipeline (``toy_pipeline.py``): the harness logic under

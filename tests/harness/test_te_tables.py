@@ -1,4 +1,4 @@
-"""DET_t, TOP_lt and OLS from the evaluator into records and tables (issue 16), and the S7 table.
+"""DET_t, TOP_lt and OLS from the evaluator into records and tables (docs/traffic-elements.md), and the S7 table.
 
 Records here hold what the eval job stores (``tasks._scalars`` of ``stack.evaluate``), computed by the real
 evaluator on the committed traffic-element case ``tests/fixtures/olv2-te/te_mixed`` and on the same case with
