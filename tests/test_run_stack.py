@@ -12,6 +12,7 @@ import contextlib
 import io
 import json
 import os
+import shlex
 from pathlib import Path
 
 import pytest
@@ -40,6 +41,12 @@ def test_tiny_run_on_the_real_stack(tmp_path: Path, monkeypatch: pytest.MonkeyPa
         assert word in first.stdout
     runs = tmp_path / "runs"
     (train_record,) = runs.glob("train/*/final_metrics.json")
+    # the training job's last lines: its evaluation record, then the viz command of its run (run below as printed)
+    *_, record_line, viz_line = first.stdout.splitlines()
+    (eval_record,) = runs.glob("train/*/eval/*/final_metrics.json")
+    assert record_line == f"[topomask] trained: record {eval_record.relative_to(tmp_path)}"
+    command = shlex.split(viz_line.removeprefix("[topomask] pictures: ").split("   ")[0])
+    assert command == ["python", "-m", "topomask.viz", str(train_record.parent.relative_to(tmp_path))]
     trained = json.loads(train_record.read_text())
     assert trained["steps"] == 2 and trained["network_batches"] > 0
     assert list(trained["metrics"]) == ["bezier", "mask", "fusion", "empty", "constant", "retrieval"]
@@ -70,8 +77,8 @@ def test_tiny_run_on_the_real_stack(tmp_path: Path, monkeypatch: pytest.MonkeyPa
     linked = [line[line.index("(") + 1 : -1] for line in md.splitlines() if line.startswith("![")]
     assert len(linked) == 2 and all((tmp_path / "reports" / link).is_file() for link in linked)
 
-    pictures = io.StringIO()  # python -m topomask.viz <args>
+    pictures = io.StringIO()  # the printed python -m topomask.viz command
     with contextlib.redirect_stdout(pictures):
-        assert viz.main([str(train_record.parent), "--output-type", "fusion", "--out", "figs"]) == 0
+        assert viz.main([*command[3:], "--output-type", "fusion", "--out", "figs"]) == 0
     written = [tmp_path / line for line in pictures.getvalue().split() if line.endswith(".png")]
     assert len(written) == 2 and all(p.stat().st_size > 1000 for p in written)

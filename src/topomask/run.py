@@ -14,10 +14,11 @@ reruns failed ones; a failed job is reported and the sweep goes on (docs/harness
 from __future__ import annotations
 
 import logging
+import shlex
 import sys
 import warnings
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
@@ -28,8 +29,13 @@ from topomask.harness.resolvers import CONF_DIR, PRIMARY_CONFIG, register_resolv
 from topomask.harness.validate import ConfigError, validate
 from topomask.io import write_json_atomic
 
+if TYPE_CHECKING:
+    from topomask.harness.tasks import TaskResult
+
 log = logging.getLogger("topomask.run")
 register_resolvers()
+VIZ_OUT = Path("reports") / "figures"
+"""Where ``python -m topomask.viz`` writes its pictures by default (its ``--out``), relative to the working folder."""
 
 
 class _NoAdvertisement(logging.Filter):
@@ -93,9 +99,42 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         if cfg.task == "train" and not multirun and is_main_job(overrides):
             table = Path(cfg.paths.reports_dir) / f"{MAIN_JOB_TABLE}.csv"
             print("\n".join(spread_lines(result.record.metrics, table)))
-    what = "submissions in" if cfg.task == "predict" else "record"
-    print(f"[topomask] {result.action}: {what} {result.record_path}")
+    print("\n".join(closing_lines(cfg.task, result, Path(cfg.data.cache_dir))))
     return summary
+
+
+def _shown(path: Path) -> str:
+    """``path`` for a command line: relative to the working folder where it lies under it (shorter to copy), quoted
+    for the shell where it needs it."""
+    resolved, here = path.resolve(), Path.cwd().resolve()
+    return shlex.quote(str(resolved.relative_to(here) if resolved.is_relative_to(here) else path))
+
+
+def closing_lines(task: str, result: TaskResult, cache_dir: Path) -> list[str]:
+    """A job's last lines: what it wrote where, and the command that shows it.
+
+    train / eval: the evaluation record, and ``python -m topomask.viz <training run>`` (frame 0 of the mask output;
+    its options pick others); prepare: the record of the split's counts and where the GT (and a generated world) is
+    cached;
+    predict: the submissions folder and the same ``viz`` command. A DDP rank > 0 writes nothing, and says so.
+
+    Args:
+        task: ``cfg.task`` (train / eval / prepare / predict).
+        result: what the task returned.
+        cache_dir: ``cfg.data.cache_dir``, where the prepared GT (and a generated world) lives.
+    """
+    if result.record is None and task != "predict":
+        return [f"[topomask] {result.action}"]
+    if task == "prepare":
+        return [f"[topomask] {result.action}: record {_shown(result.record_path)} (the split's counts); "
+                f"GT (and a generated world) cached under {_shown(cache_dir)}"]
+    what = "submissions in" if task == "predict" else "record"
+    lines = [f"[topomask] {result.action}: {what} {_shown(result.record_path)}"]
+    if result.trained_dir is not None:
+        run_dir = _shown(result.trained_dir)
+        lines.append(f"[topomask] pictures: python -m topomask.viz {run_dir}   (frame 0 of the mask output into "
+                     f"{VIZ_OUT}/; --help for others)")
+    return lines
 
 
 @hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name=PRIMARY_CONFIG)

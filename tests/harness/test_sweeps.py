@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shlex
 from pathlib import Path
 
 import pytest
@@ -65,12 +66,29 @@ def test_smoke_every_sweep_produces_its_table(toy_runs: Path, tmp_path: Path) ->
 
 def test_a_table_is_one_run_command_and_one_report_command(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """``python -m topomask.run sweeps=<table>`` then ``python -m topomask.report sweeps=<table>``, each by its entry
-    point in this process (``run_in_process``: the same arguments without two interpreters' start-up)."""
+    point in this process (``run_in_process``: the same arguments without two interpreters' start-up). The job's
+    last lines name its record and the ``viz`` command of its training run; the sweep's last line is the report
+    command, which is run here as printed."""
     from toy_cli import run_in_process
 
     proc = run_in_process(["sweeps=near_split_comparison", *TOY], tmp_path, monkeypatch)  # the sweep sets MULTIRUN
     assert "sweep summary: 1 done" in proc.stdout
-    assert report.main(["sweeps=near_split_comparison", *TOY, "--figures", "0"]) == 0
+    (trained,) = (tmp_path / "runs" / "train").iterdir()
+    (record,) = trained.glob("eval/*/final_metrics.json")
+    lines = proc.stdout.splitlines()
+    assert f"[topomask] trained: record {record.relative_to(tmp_path)}" in lines
+    viz = next(line for line in lines if line.startswith("[topomask] pictures: "))
+    assert viz.split(": ", 1)[1].split("   ")[0] == f"python -m topomask.viz runs/train/{trained.name}"
+    table = lines[-1]
+    assert table.startswith("[topomask] table: python -m topomask.report ") and table.endswith(
+        "(writes reports/near_split_comparison.{csv,tex,md,png})")
+    command = shlex.split(table.split(": ", 1)[1].split("   ")[0])
+    assert command[:3] == ["python", "-m", "topomask.report"]
+    assert report.main([*command[3:], "--figures", "0"]) == 0
+    prepared = run_in_process(["task=prepare", "split=near", "sensor=camera", *TOY], tmp_path, monkeypatch)
+    (prepare_record,) = (tmp_path / "runs" / "prepare").glob("*/final_metrics.json")
+    assert prepared.stdout.splitlines()[-1] == (f"[topomask] skipped: record {prepare_record.relative_to(tmp_path)} "
+                                                "(the split's counts); GT (and a generated world) cached under cache")
     md = (tmp_path / "reports" / "near_split_comparison.md").read_text()
     assert "TopoMaskV3 (M) (ours)" in md and "TopoNet †" in md
 

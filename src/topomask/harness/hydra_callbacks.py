@@ -8,12 +8,13 @@ from the run folders (not from in-process return values, so it also holds for jo
 from __future__ import annotations
 
 import logging
+import shlex
 from typing import Any
 
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
-from topomask.harness.sweeps import compose_cell, composer, expand, varying_overrides
+from topomask.harness.sweeps import compose_cell, composer, expand, sweep_file, varying_overrides
 from topomask.harness.validate import validate
 
 log = logging.getLogger(__name__)
@@ -53,3 +54,19 @@ class SweepSummary(Callback):
             counts[status.state.value] = counts.get(status.state.value, 0) + 1
         print("[topomask] sweep summary: " + ", ".join(f"{n} {k}" for k, n in sorted(counts.items())))
         print("\n".join(lines))
+        line = report_line(list(OmegaConf.select(config, "hydra.overrides.task", default=[]) or []))
+        if line:
+            print(line)
+
+
+def report_line(overrides: list[str]) -> str | None:
+    """The sweep's last line: the ``python -m topomask.report`` command that makes its table, with the sweep's
+    command-line ``overrides`` (the run's, minus ``-m`` and Hydra's own ``hydra.*`` keys, which the report does not
+    compose) so that it finds exactly the sweep's cells, and the files it writes. None for a plain ``-m`` sweep,
+    which names no table (``sweeps=<table>``), or a sweep file without a ``report:`` block."""
+    tables = [o.split("=", 1)[1] for o in overrides if o.startswith("sweeps=")]
+    if len(tables) != 1 or "report" not in sweep_file(tables[0]):
+        return None
+    kept = [o for o in overrides if not o.lstrip("+~").startswith("hydra.")]
+    command = shlex.join(["python", "-m", "topomask.report", *kept])
+    return f"[topomask] table: {command}   (writes reports/{tables[0]}.{{csv,tex,md,png}})"
