@@ -33,7 +33,7 @@ from topomask.metrics.submission_check import load_submission
 REPO = Path(__file__).resolve().parents[1]
 RSS_CEILING_GIB = 20.0
 CHECKPOINT_GB = 1.16  # docs/cluster.md, "Checkpoints": recipe=paper with the traffic-element branch
-OVERRIDES = ("recipe=paper", "data=openlane_v2", "te=on", "bev.weights=null", "trainer=cpu",
+OVERRIDES = ("recipe=paper", "data=openlane_v2", "te=on", "bev.weights=null", "trainer=tiny_recipe",
              "trainer.precision=32-true", "trainer.max_steps=2", "data.global_batch_size=1", "data.num_workers=1",
              "trainer.enable_progress_bar=false", "trainer.log_every_n_steps=1")
 

@@ -1,4 +1,4 @@
-# TopoMaskV3 decoder + training, CPU recipe (issue 11): the tiny preset's layout, retuned to learn per
+# TopoMaskV3 decoder + training, CPU recipe: the tiny preset's layout, retuned to learn per
 # CPU-minute on a 2-core machine from a randomly initialised backbone. What differs from model=tiny_recipe and why
 # (measured in docs/model.md, "CPU recipe"):
 # * 40 queries: the tiny preset's 20 are fewer than the GT lanes of 17-26% of the default world's frames.
