@@ -27,7 +27,8 @@ sizes:
     topology_dim: 128
 # learning-rate multiplier of the TE backbone, relative to the branch's rate (as the lane branch's PV backbone: 0.1)
 backbone_lr_mult: 0.1
-# the branch's learning rate relative to the lane model's base rate (model.optim.lr); the paper trains both at one
+# the detector's learning rate relative to the lane model's base rate (model.optim.lr; the lane-TE topology head
+# stays at the base rate, as the lane-lane one); the paper trains everything at one rate
 lr_mult: 1.0
 # DN-DETR denoising queries (training only): DN-DETR's 5 groups, label noise 0.2, box noise 0.4
 dn: {enabled: true, groups: 5, label_noise: 0.2, box_noise: 0.4}

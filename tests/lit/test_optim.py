@@ -117,7 +117,8 @@ def test_module_clips_gradient_norm_and_value_without_the_precision_plugin() -> 
 
 
 def test_the_traffic_element_branch_trains_at_its_own_multiple_of_the_base_rate() -> None:
-    """``te.lr_mult`` scales the whole branch (its backbone keeps ``backbone_lr_mult`` on top); 1 is the lane rate."""
+    """``te.lr_mult`` scales the detector (its backbone keeps ``backbone_lr_mult`` on top); the lane-TE topology head
+    stays at the base rate, as the lane-lane one; 1 puts the detector at the lane rate."""
     te_on = OmegaConf.to_container(OmegaConf.load(CONF_DIR / "te" / "on.yaml"))
     rates = {}
     for lr_mult in (1.0, 0.25):
@@ -128,5 +129,6 @@ def test_the_traffic_element_branch_trains_at_its_own_multiple_of_the_base_rate(
     assert rates[1.0]["te"] == pytest.approx(base) and rates[1.0]["te_backbone"] == pytest.approx(0.1 * base)
     assert rates[0.25]["te"] == pytest.approx(0.25 * base)
     assert rates[0.25]["te_backbone"] == pytest.approx(0.025 * base)
+    assert rates[1.0]["te_topology"] == rates[0.25]["te_topology"] == pytest.approx(base)
     assert {k: v for k, v in rates[0.25].items() if not k.startswith("te")} == {
         k: v for k, v in rates[1.0].items() if not k.startswith("te")}

@@ -91,14 +91,16 @@ def parameter_groups(encoder: nn.Module, decoder: nn.Module, settings: OptimSett
 
 
 def te_parameter_groups(te: nn.Module, lr: float) -> list[dict]:
-    """The traffic-element branch's groups, at the branch's rate ``lr * te.lr_mult``: ``te_backbone``
-    (``te.detector.backbone``, its own ResNet, at that rate times ``te.backbone_lr_mult``, as the lane branch's PV
-    backbone) and ``te`` (the rest of the branch)."""
-    backbone = _trainable(te.detector.backbone)
-    taken = {id(p) for p in backbone}
-    branch_lr = lr * float(te.lr_mult)
-    groups = [{"name": "te_backbone", "params": backbone, "lr": branch_lr * float(te.backbone_lr_mult)},
-              {"name": "te", "params": [p for p in _trainable(te) if id(p) not in taken], "lr": branch_lr}]
+    """The traffic-element branch's groups: ``te_backbone`` (``te.detector.backbone``, its own ResNet, at
+    ``lr * te.lr_mult * te.backbone_lr_mult``, as the lane branch's PV backbone), ``te`` (the rest of the detector,
+    at the detector's rate ``lr * te.lr_mult``) and ``te_topology`` (the lane-TE topology head, at ``lr``, as the
+    lane-lane topology head)."""
+    backbone, topology = _trainable(te.detector.backbone), _trainable(te.lcte_head)
+    taken = {id(p) for p in backbone + topology}
+    detector_lr = lr * float(te.lr_mult)
+    groups = [{"name": "te_backbone", "params": backbone, "lr": detector_lr * float(te.backbone_lr_mult)},
+              {"name": "te", "params": [p for p in _trainable(te) if id(p) not in taken], "lr": detector_lr},
+              {"name": "te_topology", "params": topology, "lr": lr}]
     return [g for g in groups if g["params"]]
 
 

@@ -21,7 +21,8 @@ class TeBranch(nn.Module):
     """Args:
         detector: the DAB-DETR detector. lane_dim: lane query channels. proj_dim: topology projection channels.
         criterion: L_t / L_lt. backbone_lr_mult: learning-rate multiplier of ``detector.backbone`` (relative to the
-        branch's rate). lr_mult: the branch's learning rate relative to the lane model's base rate (1: the same).
+        detector's rate). lr_mult: the detector's learning rate relative to the lane model's base rate (1: the same;
+        the lane-TE topology head stays at the base rate).
     """
 
     def __init__(self, detector: TeDetector, lane_dim: int, proj_dim: int = 128, criterion: TeCriterion | None = None,
