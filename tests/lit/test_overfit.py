@@ -1,23 +1,27 @@
-"""Overfit acceptance: tiny TopoMaskV3 (BDA, the default) fits 2 synthetic keyframes.
+"""Overfit acceptance: tiny TopoMaskV3 (BDA, the default) with the traffic-element branch fits 2 synthetic keyframes.
 
-Runs ``benchmarks/overfit_tiny.py`` end to end (synthetic world -> GT -> targets -> BEV -> decoder ->
-raster decoding -> evaluator) and parses its ``OVERFIT_RESULT`` line (v1.1 metrics of every output and of the
-constant baseline). Required, on the same two frames:
+One training serves both tests: ``benchmarks/overfit_tiny.py --te on`` end to end (tiny synthetic world with traffic
+elements -> GT -> targets -> lane + TE branches -> raster decoding and the written predictions -> evaluator), run
+once per session by :func:`overfit_run` (shared between pytest-xdist workers through a file lock), and its
+``OVERFIT_RESULT`` line (v1.1 metrics of every output and of the constant baseline). The frames are the seed-4 tiny
+world's two consecutive training keyframes with 12 centerlines and 2 traffic elements each, 2 of them linked to
+lanes. Required, on those two frames:
 
-* mask output: DET_l >= 0.9 and OLS_l >= 0.8, beating the constant-prediction baseline (the union of both
-  frames' GT lanes predicted for each: DET_l 0.636, OLS_l 0.758) by :data:`MARGIN` in DET_l and above it in OLS_l
-  (the baseline carries the GT adjacency, so its TOP_ll is 1.0 and its OLS_l is high; the 0.8 target already
-  exceeds it);
-* Bezier output: DET_l >= :data:`BEZIER_DET` (0 before training; BDA's attention follows the Bezier head's control
-  points, so that head must learn too). The test does not ask it to beat the constant baseline: the Bezier path
-  converges more slowly (docs/model.md, "Overfit check"; 0.334 after 350 steps at the preset's learning rate).
+* lanes, mask output: DET_l >= 0.9 and OLS_l >= 0.8, beating the constant-prediction baseline (the union of both
+  frames' GT lanes predicted for each) by :data:`MARGIN` in DET_l and above it in OLS_l (the baseline carries the GT
+  adjacency, so its TOP_ll is 1.0 and its OLS_l is high);
+* lanes, Bezier output: DET_l >= :data:`BEZIER_DET` (0 before training; BDA's attention follows the Bezier head's
+  control points, so that head must learn too). It is not asked to beat the constant baseline: the Bezier path
+  converges more slowly (docs/model.md, "Overfit check");
+* traffic elements, mask output: DET_t >= 0.9 and TOP_lt >= 0.8. DET_t averages the AP of all 13 attributes and
+  scores 1.0 an attribute with neither GT nor predictions (the devkit's rule, docs/traffic-elements.md), so on these
+  frames, whose GT holds 2 attributes, an untrained branch starts at 11/13 = 0.846; DET_t >= 0.9 needs the two
+  present attributes' APs to sum to 0.7 or more. TOP_lt needs the controlled lanes detected too.
 
-The training runs at :data:`LR` with the PV + BEV backbones at the same rate (the tiny preset's 1e-3 with the
-backbones at 0.1x needed 350-400 steps) and is scored every 25 steps; it stops at the first evaluation where every
-target holds. Measured with one thread: reached at step 200 on a 2-core AVX2 AMD (mask DET_l 0.962, OLS_l 0.804,
-Bezier DET_l 0.589; 311 s of training) and at step 225 on a 2-core AVX-512 AMD (0.963 / 0.834 / 0.768, with the
-machine loaded by other jobs). It is part of the default run (and of CI). ``TOPOMASK_SKIP_OVERFIT=1`` leaves it out
-of a quick local run.
+The training runs at :data:`LR` with the PV + BEV backbones at the same rate, the traffic-element detector at
+:data:`TE_LR_MULT` of it, and is scored every
+:data:`EVAL_EVERY` steps; it stops at the first evaluation where every target holds (docs/model.md, "Overfit check",
+has the steps and times measured). ``TOPOMASK_SKIP_OVERFIT=1`` leaves it out of a quick local run.
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from filelock import FileLock
 
 SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "overfit_tiny.py"
 RESULT_TAG = "OVERFIT_RESULT "
@@ -36,29 +41,54 @@ MARGIN = 0.2
 BEZIER_DET = 0.3
 #: the base learning rate of the run (the tiny preset's is 1e-3); the backbones train at the same rate
 LR = 3e-3
-#: the constant baseline's DET_l on the benchmark's two frames (the union of their GT lanes)
+#: the traffic-element detector's rate relative to LR (``te.lr_mult``): at 3e-3 the detector stalls
+TE_LR_MULT = 0.3333
+#: the constant baseline's DET_l on the two frames (the union of their GT lanes)
 CONSTANT_DET = 0.636
+EVAL_EVERY = 25
+MAX_STEPS = 600
+
+pytestmark = [pytest.mark.slow, pytest.mark.training,
+              pytest.mark.skipif(os.environ.get("TOPOMASK_SKIP_OVERFIT") == "1",
+                                 reason="TOPOMASK_SKIP_OVERFIT=1: the overfit training was left out on request")]
 
 
-def _result(stdout: str) -> dict:
-    lines = [line for line in stdout.splitlines() if line.startswith(RESULT_TAG)]
-    assert lines, f"no {RESULT_TAG.strip()} line in:\n{stdout[-3000:]}"
-    return json.loads(lines[-1][len(RESULT_TAG):])
+def _train(work: Path) -> dict:
+    """Run the benchmark in ``work``: its ``OVERFIT_RESULT`` (``reached`` False and no metrics when it printed none)
+    with the exit status and the output's tail."""
+    args = ["--te", "on", "--work", str(work), "--max-steps", str(MAX_STEPS), "--eval-every", str(EVAL_EVERY),
+            "--lr", str(LR), "--encoder-lr-mult", "1.0", "--te-lr-mult", str(TE_LR_MULT), "--bezier-det",
+            str(BEZIER_DET)]
+    proc = subprocess.run([sys.executable, str(SCRIPT), *args], capture_output=True, text=True, timeout=3600)
+    lines = [line for line in proc.stdout.splitlines() if line.startswith(RESULT_TAG)]
+    result = json.loads(lines[-1][len(RESULT_TAG):]) if lines else {"reached": False, "v1.1": None}
+    return {"returncode": proc.returncode, "tail": proc.stdout[-3000:] + proc.stderr[-3000:], **result}
 
 
-@pytest.mark.slow
-@pytest.mark.training
-@pytest.mark.skipif(os.environ.get("TOPOMASK_SKIP_OVERFIT") == "1",
-                    reason="TOPOMASK_SKIP_OVERFIT=1: the ~4 min overfit training was left out on request")
-def test_tiny_model_overfits_two_synthetic_keyframes(tmp_path) -> None:
-    result = subprocess.run([sys.executable, str(SCRIPT), "--work", str(tmp_path), "--max-steps", "600",
-                             "--eval-every", "25", "--lr", str(LR), "--encoder-lr-mult", "1.0",
-                             "--bezier-det", str(BEZIER_DET)], capture_output=True, text=True, timeout=3600)
-    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
-    scores = _result(result.stdout)
-    assert scores["reached"]
-    mask, bezier, constant = (scores["v1.1"][name] for name in ("mask", "bezier", "constant"))
+@pytest.fixture(scope="session")
+def overfit_run(tmp_path_factory: pytest.TempPathFactory, worker_id: str) -> dict:
+    """The one overfit training of the session: the first xdist worker to ask trains, the others read its result
+    (pytest-xdist's pattern for a session fixture shared by workers: the workers' base folders share a parent that
+    is new in every session)."""
+    base = tmp_path_factory.getbasetemp()
+    shared = base if worker_id == "master" else base.parent
+    result = shared / "overfit_te_on.json"
+    with FileLock(str(result) + ".lock"):
+        if not result.is_file():
+            result.write_text(json.dumps(_train(shared / "overfit_te_on")))
+    return json.loads(result.read_text())
+
+
+def test_lanes_overfit_two_synthetic_keyframes(overfit_run: dict) -> None:
+    assert overfit_run["returncode"] == 0 and overfit_run["reached"], overfit_run["tail"]
+    mask, bezier, constant = (overfit_run["v1.1"][name] for name in ("mask", "bezier", "constant"))
     assert constant["DET_l"] == pytest.approx(CONSTANT_DET, abs=5e-4)
-    assert mask["DET_l"] >= 0.9 and mask["OLS_l"] >= 0.8
-    assert mask["DET_l"] >= constant["DET_l"] + MARGIN and mask["OLS_l"] > constant["OLS_l"], scores
-    assert bezier["DET_l"] >= BEZIER_DET, scores
+    assert mask["DET_l"] >= 0.9 and mask["OLS_l"] >= 0.8, overfit_run
+    assert mask["DET_l"] >= constant["DET_l"] + MARGIN and mask["OLS_l"] > constant["OLS_l"], overfit_run
+    assert bezier["DET_l"] >= BEZIER_DET, overfit_run
+
+
+def test_traffic_elements_overfit_two_synthetic_keyframes(overfit_run: dict) -> None:
+    assert overfit_run["returncode"] == 0 and overfit_run["reached"], overfit_run["tail"]
+    mask = overfit_run["v1.1"]["mask"]
+    assert mask["DET_t"] >= 0.9 and mask["TOP_lt"] >= 0.8, overfit_run
