@@ -226,7 +226,7 @@ claims:
         plus: [{split: original}]
         minus: [{split: farA}]
         paper: null
-        paper_source: "none: the paper has no retrieval baseline (topomask's, issue 15)"
+        paper_source: "none: the paper has no retrieval baseline (topomask's; docs/harness.md, section Baselines)"
 
   - id: shift_robustness
     title: "Mask and Fusion degrade less than Bezier under a geographic shift (Original to FarA, and to Near)"
