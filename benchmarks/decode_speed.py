@@ -38,7 +38,7 @@ from topomask.raster.polyline import resample_arc
 
 N_QUERIES = 200
 N_DETECTED = 40
-DOC = Path(__file__).resolve().parents[1] / "docs" / "mask-representation.md"
+DOC = Path(__file__).resolve().parents[1] / "docs" / "measurements" / "decode-speed.md"
 
 
 def random_lanes(rng: np.random.Generator, n: int) -> list[np.ndarray]:
@@ -129,8 +129,10 @@ def main() -> None:
     print("\n".join(lines))
     if args.update_doc:
         block = "```\n" + "\n".join(lines) + "\n```\n"
-        text = re.sub(r"(<!-- speed:start -->\n).*?(<!-- speed:end -->)", lambda m: m.group(1) + block + m.group(2),
-                      DOC.read_text(), flags=re.S)
+        text, found = re.subn(r"(<!-- speed:start -->\n).*?(<!-- speed:end -->)",
+                              lambda m: m.group(1) + block + m.group(2), DOC.read_text(), flags=re.S)
+        if not found:
+            raise SystemExit(f"{DOC}: no '<!-- speed:start -->' ... '<!-- speed:end -->' block to update")
         write_bytes_atomic(DOC, text.encode())
 
 
