@@ -14,7 +14,7 @@ frame with 50 lanes. Run::
 
     .venv/bin/python benchmarks/decode_speed.py [--repeats 50] [--update-doc]
 
-``--update-doc`` also writes the printed lines into ``docs/mask-representation.md`` (between the
+``--update-doc`` also writes the printed lines into ``docs/measurements/decode-speed.md`` (between the
 ``<!-- speed:start -->`` / ``<!-- speed:end -->`` markers, atomically).
 """
 
