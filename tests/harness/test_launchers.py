@@ -127,15 +127,15 @@ def test_a_corrupt_mlflow_run_file_fails_naming_it(tmp_path: Path) -> None:
 @pytest.mark.parametrize("name", ["tensorboard", "mlflow"])
 def test_a_missing_tracker_package_is_named_with_the_extra(name: str, tmp_path: Path,
                                                            monkeypatch: pytest.MonkeyPatch) -> None:
-    import sys
-
-    import lightning.fabric.loggers.tensorboard as tensorboard_logger  # where the check lives
+    import lightning.fabric.loggers.tensorboard as tensorboard_logger  # where the checks live
+    import lightning.pytorch.loggers.mlflow as mlflow_logger
 
     from topomask.harness.lightning_setup import build_loggers
 
+    # Lightning's own availability flags, patched for this test only: hiding the package in sys.modules instead
+    # would make its RequirementCache remember "missing" for every later test of this worker
     if name == "mlflow":
-        monkeypatch.setitem(sys.modules, "mlflow", None)  # `import mlflow...` now raises ImportError
-        monkeypatch.setitem(sys.modules, "mlflow.tracking", None)
+        monkeypatch.setattr(mlflow_logger, "_MLFLOW_AVAILABLE", False)
     else:
         monkeypatch.setattr(tensorboard_logger, "_TENSORBOARD_AVAILABLE", False)
         monkeypatch.setattr(tensorboard_logger, "_TENSORBOARDX_AVAILABLE", False)
