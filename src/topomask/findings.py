@@ -159,7 +159,8 @@ def rerun_metrics(row: dict, work: Path) -> dict:
     if proc.returncode != 0 or not found:
         raise RuntimeError(f"--verify: `{row['command']}` exited {proc.returncode} without a record:\n"
                            f"{proc.stdout[-2000:]}")
-    return json.loads(Path(found.group(1)).read_text())["metrics"]
+    record = Path(found.group(1))  # a job prints its record relative to its working folder where it lies under it
+    return json.loads((record if record.is_absolute() else work / record).read_text())["metrics"]
 
 
 def verify(spec: FindingsSpec, manifest: Path, selectors: Sequence[str]) -> int:
