@@ -30,7 +30,7 @@ from hydra.core.override_parser.overrides_parser import OverridesParser
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from topomask.harness.resolvers import CONF_DIR, PRIMARY_CONFIG, SWEEPS_DIR, register_resolvers
-from topomask.harness.validate import ConfigError, check_renamed, group_options
+from topomask.harness.validate import ConfigError, check_renamed_overrides, group_options
 
 
 @dataclass(frozen=True)
@@ -60,8 +60,8 @@ def expand(params: Mapping[str, str], overrides: Sequence[str]) -> list[list[str
     """Override lists of every job, as Hydra's BasicSweeper builds them (a renamed option refused, naming the new one:
     :func:`topomask.harness.validate.check_renamed`)."""
     arguments = [f"{k}={v}" for k, v in params.items()] + list(overrides)
-    check_renamed(arguments)
     parsed = OverridesParser.create().parse_overrides(arguments)
+    check_renamed_overrides(parsed)
     return BasicSweeper.split_arguments(parsed, None)[0]
 
 

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Final
 
 from hydra.core.override_parser.overrides_parser import OverridesParser
-from hydra.core.override_parser.types import ValueType
+from hydra.core.override_parser.types import Override, ValueType
 from hydra.errors import HydraException
 from omegaconf import DictConfig, OmegaConf
 
@@ -83,13 +83,20 @@ def check_renamed(arguments: Iterable[str]) -> None:
         ConfigError: ``model=cpu was renamed model=cpu_recipe`` for the first renamed option found.
     """
     parser = OverridesParser.create()
+    parsed = []
     for argument in arguments:
         if argument.startswith("-") or "=" not in argument:
             continue
         try:
-            override = parser.parse_override(argument)
+            parsed.append(parser.parse_override(argument))
         except HydraException:
             continue  # Hydra reports a malformed override itself
+    check_renamed_overrides(parsed)
+
+
+def check_renamed_overrides(overrides: Iterable[Override]) -> None:
+    """:func:`check_renamed` on overrides Hydra's parser already made (a sweep's expansion parses them once)."""
+    for override in overrides:
         if override.is_delete() or override.is_hydra_override():
             continue
         if override.is_sweep_override():
