@@ -9,6 +9,7 @@ instance the evaluator cannot score is an error, not a skip.
 
 from __future__ import annotations
 
+import gc
 import math
 import os
 import pickle
@@ -57,14 +58,26 @@ class Frame:
 
 
 def _load_pickle(source: str | os.PathLike[str], what: str) -> Any:
+    """The pickle at ``source``, loaded with the cyclic garbage collector paused.
+
+    Unpickling a submission allocates tens of thousands of dicts and lists, and every 700 of them start a
+    collection that walks the process's other objects too (about 140,000 once numba and the metrics are
+    imported): an 80-frame, 18 MB submission took 0.12-0.15 s to load with the collector on and 0.03 s with it
+    paused. A pickle of plain containers holds no reference cycles, so nothing is left for the collector.
+    """
     path = Path(source)
     if not path.is_file():
         raise EvaluationInputError(f"{what} file {path} does not exist")
+    collecting = gc.isenabled()
+    gc.disable()
     try:
         with path.open("rb") as fh:
             return pickle.load(fh)
     except Exception as exc:  # pickle raises many types on corrupt input
         raise EvaluationInputError(f"{what} file {path} is not a readable pickle: {exc}") from exc
+    finally:
+        if collecting:
+            gc.enable()
 
 
 def _where(source: str | None, token: Any) -> str:
@@ -140,12 +153,100 @@ def _unique_id(item: Any, where: str, index: int, seen: dict[Any, str], kind: st
     return instance_id, item_where
 
 
+def _instances_fast(items: list[Any], shape_last: tuple[int, ...], min_rows: int, confidence: bool,
+                    ids: list[Any]) -> tuple[list[np.ndarray], list[float]] | None:
+    """The points (and confidences) of well-formed instances, appending their ids to ``ids``; None as soon as one
+    check of :func:`_unique_id`, :func:`_points` or :func:`_confidence` would fail (the caller then takes the
+    path that names the instance). Formats no message, which took 40 % of an 80-frame evaluation."""
+    points, confidences = [], []
+    ndim = 1 + len(shape_last)
+    for item in items:
+        if type(item) is not dict:
+            return None
+        value, instance_id = item.get("points"), item.get("id", _MISSING)
+        if (instance_id is _MISSING or type(value) is not np.ndarray or value.ndim != ndim
+                or value.shape[1:] != shape_last or value.shape[0] < min_rows or value.dtype.kind not in "fiu"):
+            return None
+        if confidence:
+            conf = item.get("confidence")
+            if not isinstance(conf, (float, np.floating)) or not math.isfinite(conf):
+                return None
+            confidences.append(float(conf))
+        points.append(value)
+        ids.append(instance_id)
+    return points, confidences
+
+
+_MISSING = object()
+
+
+def _parse_frame_fast(token: Any, content: Any, is_prediction: bool) -> Frame | None:
+    """:func:`parse_frame` for a frame every check of which passes, or None (then parse_frame's own checks name
+    what is wrong). Accepts a subset of what parse_frame accepts (plain dicts and lists, ndarray points, float
+    confidences, int attributes) and returns the same :class:`Frame`."""
+    if type(content) is not dict:
+        return None
+    lanes_raw, traffic_raw = content.get(LANE), content.get(TRAFFIC)
+    if type(lanes_raw) is not list or (type(traffic_raw) is not list and (is_prediction or traffic_raw is not None)):
+        return None
+    traffic_raw = traffic_raw or []
+    ids: list[Any] = []
+    lanes = _instances_fast(lanes_raw, (3,), 1 if is_prediction else 2, is_prediction, ids)
+    if lanes is None or (lanes[0] and not np.isfinite(np.concatenate(lanes[0])).all()):
+        return None
+    n_lane_ids = len(ids)
+    traffic = _instances_fast(traffic_raw, (2,), 2, is_prediction, ids)
+    if traffic is None or (traffic[0] and not np.isfinite(np.concatenate(traffic[0])).all()):
+        return None
+    try:
+        if len(set(ids)) != len(ids):
+            return None
+    except TypeError:  # an unhashable id
+        return None
+    attrs = [item.get("attribute") for item in traffic_raw]
+    if any(type(a) is not int or not 0 <= a < N_TRAFFIC_ATTRIBUTES for a in attrs):
+        return None
+    boxes = traffic[0]
+    if any(b.shape[0] != 2 for b in boxes):
+        return None
+    n_lanes, n_te = len(lanes[0]), len(boxes)
+    if TOPO_LCLC not in content or (is_prediction and TOPO_LCTE not in content):
+        return None
+    where = "frame"  # _matrix formats a message only on failure, which then falls back
+    try:
+        lclc = _matrix(content[TOPO_LCLC], where, TOPO_LCLC, (n_lanes, n_lanes), is_prediction)
+        lcte = (_matrix(content[TOPO_LCTE], where, TOPO_LCTE, (n_lanes, n_te), is_prediction)
+                if TOPO_LCTE in content else np.zeros((n_lanes, n_te), dtype=np.int8))
+    except EvaluationInputError:
+        return None
+    return Frame(
+        token=token,
+        lanes=lanes[0],
+        lane_confidence=np.asarray(lanes[1], dtype=np.float64),
+        traffic_boxes=np.asarray(boxes).reshape(n_te, 2, 2),
+        traffic_attribute=np.asarray(attrs, dtype=np.int64),
+        traffic_confidence=np.asarray(traffic[1], dtype=np.float64),
+        topology_lclc=lclc,
+        topology_lcte=lcte,
+        lane_ids=ids[:n_lane_ids],
+    )
+
+
 def parse_frame(token: Any, content: Any, *, is_prediction: bool, source: str | None = None) -> Frame:
     """Validate one frame's ``annotation`` (GT) or ``predictions`` dict into a :class:`Frame`.
 
     GT frames may omit ``traffic_element`` and ``topology_lcte`` (the geographic splits have no
     traffic-element GT for some frames); they then count as having no traffic elements.
+
+    A well-formed frame takes :func:`_parse_frame_fast`; any other goes through the checks below, which raise
+    the error naming the file, frame, instance and field (or accept it, e.g. a ``Mapping`` that is not a dict).
     """
+    fast = _parse_frame_fast(token, content, is_prediction)
+    return fast if fast is not None else _parse_frame_checked(token, content, is_prediction, source)
+
+
+def _parse_frame_checked(token: Any, content: Any, is_prediction: bool, source: str | None) -> Frame:
+    """:func:`parse_frame` instance by instance, each check naming the file, frame, instance and field."""
     where = _where(source, token)
     lanes_raw = _require(content, LANE, where)
     if not isinstance(lanes_raw, list):
