@@ -2,6 +2,7 @@
 
     python benchmarks/evaluate_speed.py --setup-devkit        # once: side venv with the devkit's pins
     python benchmarks/evaluate_speed.py [--frames 200]
+    python benchmarks/evaluate_speed.py --cli --frames 80      # the CLI basis (below)
 
 The case is generated in the format of the devkit's reference cases (docs/reference/openlane-v2-metrics.md,
 "Reference cases"): about 45 GT lanes (30-60), 150 predictions (100-200), ~44 successor edges and ~3.4
@@ -9,6 +10,11 @@ traffic elements per frame. The devkit runs unmodified in a side venv (NumPy 1.2
 it is not a project dependency) via benchmarks/_devkit_runner.py, without its F-score (see that file).
 Printed: wall times, the speed-up ratio, metric agreement, worker scaling, and the evaluator's own
 peak heap (tracemalloc, inputs excluded) at two dataset sizes, which shows it streams per frame.
+
+``--cli`` measures on another basis: the case without traffic elements (the OLS_l metric set), ours timed as a user
+runs it, ``python -m topomask.evaluate`` on every frame minus the same on the first frame alone (start-up, imports
+and numba's cache loading cancel; pickle loading and the input checks count), the median of 21 paired differences
+(wall and CPU), against the devkit's in-process ``evaluate()`` plus the authors' Chamfer pass on the same files.
 """
 
 from __future__ import annotations
@@ -17,6 +23,7 @@ import argparse
 import json
 import os
 import pickle
+import resource
 import subprocess
 import sys
 import tempfile
@@ -82,10 +89,98 @@ def make_case(n_frames: int, seed: int = 0) -> tuple[dict, dict]:
                 "country / region": "DE", "results": results}
 
 
-def write_case(folder: Path, n_frames: int) -> None:
+def lanes_only(gt: dict, pred: dict) -> tuple[dict, dict]:
+    """The case without traffic elements (in place): what is scored is the OLS_l set (DET_l, DET_l_ch, TOP_ll,
+    OLS_l)."""
+    for content in [f["annotation"] for f in gt.values()] + [r["predictions"] for r in pred["results"].values()]:
+        content["traffic_element"] = []
+        content["topology_lcte"] = content["topology_lcte"][:, :0]
+    return gt, pred
+
+
+def write_case(folder: Path, n_frames: int, lanes: bool = False) -> None:
     gt, pred = make_case(n_frames)
+    if lanes:
+        gt, pred = lanes_only(gt, pred)
     (folder / "gt.pkl").write_bytes(pickle.dumps(gt, protocol=4))
     (folder / "pred.pkl").write_bytes(pickle.dumps(pred, protocol=4))
+    one = next(iter(gt))  # the same case's first frame alone: the CLI basis subtracts its run (start-up, JIT load)
+    (folder / "gt1.pkl").write_bytes(pickle.dumps({one: gt[one]}, protocol=4))
+    (folder / "pred1.pkl").write_bytes(pickle.dumps({**pred, "results": {one: pred["results"][one]}}, protocol=4))
+
+
+def time_cli(folder: Path, pairs: int = 21) -> dict[str, float]:
+    """The CLI's cost of the case's frames beyond its first: ``python -m topomask.evaluate --json`` on the case and
+    on its first frame alone, alternating ``pairs`` times (a drift of the machine's speed cancels in each pair).
+
+    Returns the medians of the paired differences of wall and of CPU seconds (the child's user + system time,
+    less disturbed by the other tenants of a shared VM), their interquartile ranges, and the median wall of each
+    run. The start-up alone (about 1.2 s of imports) varies by more than the frames' cost, hence the pairs.
+    """
+    def run(gt: str, pred: str) -> tuple[float, float]:
+        before, start = resource.getrusage(resource.RUSAGE_CHILDREN), time.perf_counter()
+        subprocess.run([sys.executable, "-m", "topomask.evaluate", str(folder / gt), str(folder / pred), "--json"],
+                       check=True, capture_output=True)
+        wall, after = time.perf_counter() - start, resource.getrusage(resource.RUSAGE_CHILDREN)
+        return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+
+    run("gt.pkl", "pred.pkl")  # numba's on-disk cache, written once
+    many, one = [], []
+    for _ in range(pairs):
+        many.append(run("gt.pkl", "pred.pkl"))
+        one.append(run("gt1.pkl", "pred1.pkl"))
+    wall, cpu = (np.subtract([m[k] for m in many], [o[k] for o in one]) for k in (0, 1))
+    def iqr(x: np.ndarray) -> float:
+        return float(np.subtract(*np.percentile(x, [75, 25])))
+
+    return {"wall": float(np.median(wall)), "wall_iqr": iqr(wall), "cpu": float(np.median(cpu)), "cpu_iqr": iqr(cpu),
+            "many": float(np.median([m[0] for m in many])), "one": float(np.median([o[0] for o in one]))}
+
+
+_FRESH_PROCESS = """
+import sys, time
+from topomask.evaluate import main
+folder = sys.argv[1]
+main([f"{folder}/gt1.pkl", f"{folder}/pred1.pkl", "--json"])
+start = time.perf_counter()
+main([f"{folder}/gt.pkl", f"{folder}/pred.pkl", "--json"])
+print("SECONDS", time.perf_counter() - start)
+"""
+
+
+def time_fresh_processes(folder: Path, runs: int = 11) -> tuple[float, float]:
+    """The same quantity without the start-up's noise: in each of ``runs`` fresh interpreters, the CLI's ``main``
+    on the first frame (imports, numba's cache loading), then timed on the whole case, as the CLI would run it
+    first in its process. Returns the median and the interquartile range (wall seconds)."""
+    seconds = []
+    for _ in range(runs):
+        out = subprocess.run([sys.executable, "-c", _FRESH_PROCESS, str(folder)], check=True, capture_output=True,
+                             text=True).stdout
+        seconds.append(float(out.rsplit("SECONDS", 1)[1]))
+    return float(np.median(seconds)), float(np.subtract(*np.percentile(seconds, [75, 25])))
+
+
+def cli_basis(args: argparse.Namespace, python: Path) -> None:
+    """The ``--cli`` comparison: lanes-only case, ours = CLI on every frame minus CLI on one frame, the devkit's =
+    its in-process ``evaluate()`` plus the authors' Chamfer pass (``_devkit_runner.py``), both on one case file."""
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        subprocess.run([str(python), __file__, "--write-case", tmp, "--frames", str(args.frames), "--lanes-only"],
+                       check=True)
+        ours = time_cli(folder)
+        print(f"case: {args.frames} frames without traffic elements (the OLS_l metric set)")
+        print(f"topomask CLI, 21 alternating pairs: median {ours['many']:.3f} s on {args.frames} frames, "
+              f"{ours['one']:.3f} s on 1 frame; paired difference {ours['wall']:.3f} s wall "
+              f"(IQR {ours['wall_iqr']:.3f}), {ours['cpu']:.3f} s CPU (IQR {ours['cpu_iqr']:.3f})")
+        fresh, fresh_iqr = time_fresh_processes(folder)
+        print(f"topomask CLI main() on {args.frames} frames after 1, first in each of 11 fresh processes: median "
+              f"{fresh:.3f} s (IQR {fresh_iqr:.3f})")
+        dk = run_devkit(python, folder / "gt.pkl", folder / "pred.pkl")
+        devkit_s, devkit_cpu = dk["evaluate_s"] + dk["det_l_ch_s"], dk["evaluate_cpu_s"] + dk["det_l_ch_cpu_s"]
+        print(f"devkit (NumPy {dk['numpy']}) evaluate() without F-score {dk['evaluate_s']:.2f} s + authors' DET_l_ch "
+              f"{dk['det_l_ch_s']:.2f} s = {devkit_s:.2f} s wall, {devkit_cpu:.2f} s CPU")
+        print(f"speed-up on the CLI basis: x{devkit_s / ours['wall']:.0f} wall, x{devkit_cpu / ours['cpu']:.0f} CPU "
+              f"(paired CLI runs); x{devkit_s / fresh:.0f} wall (first call in a fresh process)")
 
 
 def run_checked(command: list[str], what: str) -> str:
@@ -194,10 +289,14 @@ def main() -> None:
     parser.add_argument("--devkit-venv", type=Path, default=Path(os.environ.get("TOPOMASK_DEVKIT_VENV", DEFAULT_VENV)))
     parser.add_argument("--setup-devkit", action="store_true", help="create the devkit side venv and exit")
     parser.add_argument("--skip-devkit", action="store_true", help="time topomask only")
+    parser.add_argument("--cli", action="store_true",
+                        help="the CLI basis instead: a lanes-only case, ours = the CLI on every frame minus the CLI "
+                             "on one (use with --frames 80)")
     parser.add_argument("--write-case", type=Path, help=argparse.SUPPRESS)
+    parser.add_argument("--lanes-only", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.write_case:
-        write_case(args.write_case, args.frames)
+        write_case(args.write_case, args.frames, args.lanes_only)
         return
     if args.setup_devkit:
         try:
@@ -208,6 +307,11 @@ def main() -> None:
     python = args.devkit_venv / "bin" / "python"
     if not args.skip_devkit and not python.exists():
         sys.exit(f"no devkit venv at {args.devkit_venv}: run with --setup-devkit first (or --skip-devkit)")
+    if args.cli:
+        if args.skip_devkit:
+            sys.exit("--cli compares with the devkit: drop --skip-devkit")
+        cli_basis(args, python)
+        return
 
     with tempfile.TemporaryDirectory() as tmp:
         gt_path, pred_path = Path(tmp) / "gt.pkl", Path(tmp) / "pred.pkl"
