@@ -62,8 +62,10 @@ def test_a_job_and_a_report_run_from_an_empty_folder(installed: Path, tmp_path: 
     empty = tmp_path / "elsewhere"
     empty.mkdir()
     env = {**os.environ, "TOPOMASK_RUNS": str(empty / "runs"), "TOPOMASK_CACHE": str(empty / "cache")}
+    # output=bezier: the wheel's copy of the numba kernels compiles from a cold cache (keyed by the source path);
+    # the mask decoder's kernels alone took 22 of the job's 69 s, and decoding is not what this test is about
     out = _run([str(installed / "bin" / "topomask-run"), "data=synthetic_tiny", "trainer.max_steps=1",
-                "trainer.enable_progress_bar=false", "baselines.types=[empty]"], cwd=empty, env=env)
+                "trainer.enable_progress_bar=false", "baselines.types=[empty]", "output=bezier"], cwd=empty, env=env)
     assert "[topomask] trained: record" in out
     assert list((empty / "runs" / "train").glob("*/eval/*/final_metrics.json"))
     status = _run([str(installed / "bin" / "topomask-report"), "--status", "sweeps=threshold",
