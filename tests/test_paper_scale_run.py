@@ -43,8 +43,13 @@ pytestmark = pytest.mark.paper_scale
 def _job(work: Path, *overrides: str, timeout_s: float) -> tuple[str, float]:
     """Run ``python -m topomask.run`` with :data:`OVERRIDES` and ``overrides`` from ``work``; returns its output and
     the job process's peak resident memory in GiB (its ``VmHWM``, read until it exits: ``ru_maxrss`` would count
-    the pytest process it was forked from)."""
-    env = {**os.environ, "TOPOMASK_RUNS": str(work / "runs"), "TOPOMASK_CACHE": str(work / "cache")}
+    the pytest process it was forked from).
+
+    ``THP_MEM_ALLOC_ENABLE=1`` backs torch's large CPU tensors with transparent huge pages: the train job's 2 steps
+    at the real image sizes touched 30 M fresh 4 KiB pages (104 s of system time, 172 s wall); with it 3 M and
+    150 s wall, at the same peak (17.3 vs 17.8 GiB). On a GPU those activations live on the device."""
+    env = {**os.environ, "TOPOMASK_RUNS": str(work / "runs"), "TOPOMASK_CACHE": str(work / "cache"),
+           "THP_MEM_ALLOC_ENABLE": "1"}
     log = work / f"job-{len(list(work.glob('job-*.log')))}.log"
     peak, deadline = 0, time.monotonic() + timeout_s
     with log.open("w") as out:
