@@ -1,11 +1,12 @@
 """Atomic file writing: results are written to a temporary file and renamed into place.
 
 A reader therefore sees either the old complete file or the new complete file, never a
-half-written one, even if the writer is killed (SIGKILL) mid-write.
+half-written one, even if the writer is killed (SIGKILL) mid-write. Reading: :func:`load_pickle`.
 """
 
 from __future__ import annotations
 
+import gc
 import json
 import os
 import pickle
@@ -46,3 +47,21 @@ def write_json_atomic(path: str | os.PathLike[str], obj: Any, **kwargs: Any) -> 
 def write_pickle_atomic(path: str | os.PathLike[str], obj: Any) -> Path:
     """Pickle ``obj`` (highest protocol) and write it atomically."""
     return write_atomic(path, lambda fh: pickle.dump(obj, fh, protocol=pickle.HIGHEST_PROTOCOL))
+
+
+def load_pickle(fh: BinaryIO) -> Any:
+    """``pickle.load(fh)`` with Python's cyclic garbage collector paused.
+
+    Unpickling a collection or a submission allocates tens of thousands of dicts and lists, and every 700 of them
+    start a collection that walks the process's other objects too (about 140,000 once numba is imported, over a
+    million beside torch and Lightning): an 80-frame, 18 MB submission loaded in 0.12-0.15 s with the collector
+    on and in 0.03 s paused, a 59 MB GT collection beside torch in 0.31 s and 0.19 s. Plain containers form no
+    reference cycles, so nothing is left for the collector to find.
+    """
+    collecting = gc.isenabled()
+    gc.disable()
+    try:
+        return pickle.load(fh)
+    finally:
+        if collecting:
+            gc.enable()

@@ -27,7 +27,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import pickle
 import sys
 from collections.abc import Mapping
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -59,7 +58,7 @@ from topomask.gt.splits import (
 )
 from topomask.gt.traffic import read_traffic_log
 from topomask.gt.zones import ZoneSet, read_zone_file
-from topomask.io import write_json_atomic, write_pickle_atomic
+from topomask.io import load_pickle, write_json_atomic, write_pickle_atomic
 
 GT_VERSION = 1
 TRAJECTORY_PERIOD_NS = 100_000_000
@@ -359,7 +358,7 @@ def _write_split(out_dir: Path, split: Split, logs: list[LogSummary], release_fr
         frames = []
         for log in members:
             with (out_dir / "logs" / log.log_id / "frames.pkl").open("rb") as fh:
-                frames.extend((part, f) for f in pickle.load(fh))
+                frames.extend((part, f) for f in load_pickle(fh))
         collection = collect(frames, eval_interval=EVAL_POINT_INTERVAL)
         collections[part] = write_collection(out_dir / f"data_dict_{split.name}_{part}.pkl", collection)
         if release_from is not None:

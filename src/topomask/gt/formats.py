@@ -39,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from topomask.io import write_atomic, write_json_atomic
+from topomask.io import load_pickle, write_atomic, write_json_atomic
 
 FRAME_VERSION = "topomask-gt-1"
 PARTS = ("train", "val", "test")
@@ -237,7 +237,7 @@ def read_collection(path: str | os.PathLike[str], cities: Mapping[str, str] | No
     """
     path = Path(path)
     with path.open("rb") as fh:
-        obj = pickle.load(fh)
+        obj = load_pickle(fh)
     if not isinstance(obj, dict) or not all(isinstance(k, tuple) and len(k) == 3 for k in obj):
         raise OpenLaneFormatError(f"{path}: expected a dict keyed by (split, segment_id, timestamp) tuples")
     if cities is not None:

@@ -9,16 +9,16 @@ instance the evaluator cannot score is an error, not a skip.
 
 from __future__ import annotations
 
-import gc
 import math
 import os
-import pickle
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from topomask.io import load_pickle
 
 LANE = "lane_centerline"
 TRAFFIC = "traffic_element"
@@ -58,26 +58,14 @@ class Frame:
 
 
 def _load_pickle(source: str | os.PathLike[str], what: str) -> Any:
-    """The pickle at ``source``, loaded with the cyclic garbage collector paused.
-
-    Unpickling a submission allocates tens of thousands of dicts and lists, and every 700 of them start a
-    collection that walks the process's other objects too (about 140,000 once numba and the metrics are
-    imported): an 80-frame, 18 MB submission took 0.12-0.15 s to load with the collector on and 0.03 s with it
-    paused. A pickle of plain containers holds no reference cycles, so nothing is left for the collector.
-    """
     path = Path(source)
     if not path.is_file():
         raise EvaluationInputError(f"{what} file {path} does not exist")
-    collecting = gc.isenabled()
-    gc.disable()
     try:
         with path.open("rb") as fh:
-            return pickle.load(fh)
+            return load_pickle(fh)
     except Exception as exc:  # pickle raises many types on corrupt input
         raise EvaluationInputError(f"{what} file {path} is not a readable pickle: {exc}") from exc
-    finally:
-        if collecting:
-            gc.enable()
 
 
 def _where(source: str | None, token: Any) -> str:

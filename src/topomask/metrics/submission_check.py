@@ -35,7 +35,6 @@ import logging
 import math
 import operator
 import os
-import pickle
 from collections.abc import Iterable, Mapping
 from numbers import Integral, Real
 from pathlib import Path
@@ -45,7 +44,7 @@ import numpy as np
 from iso3166 import countries
 
 from topomask.gt.formats import PortablePickler
-from topomask.io import write_atomic
+from topomask.io import load_pickle, write_atomic
 
 LANE = "lane_centerline"
 TRAFFIC = "traffic_element"
@@ -287,7 +286,7 @@ def load_submission(path: str | os.PathLike[str], gt_keys: Iterable[Any] | None 
         raise SubmissionFormatError(f"{path}: submission file does not exist")
     try:
         with path.open("rb") as fh:
-            submission = pickle.load(fh)
+            submission = load_pickle(fh)
     except Exception as exc:  # pickle raises many types on corrupt input
         raise SubmissionFormatError(f"{path}: not a readable pickle: {exc}") from exc
     for warning in check_submission(submission, gt_keys, source=str(path)):
