@@ -4,16 +4,19 @@ keyframes of another drive better than the best constant lane set does.
 The first test of generalisation (the overfit test only shows memorisation). The default job
 (``recipe=cpu``) trains on the tiny synthetic world's ``original`` split through the harness, as
 ``python -m topomask.run data=synthetic_tiny`` does, and the record's held-out val scores are compared with the
-baselines scored by the harness on the same frames. It trains :data:`STEPS` steps at a base learning rate of
-:data:`LR` (the recipe's 2e-3 over 500 steps gave mask IoU 0.303) in fp32, the precision named on the command
-line so that every CPU kind runs the same kind of kernels. At this budget every OpenLane-V2 detection score is
-still 0 for the model and the baselines alike (a lane counts only within 1-3 m Fréchet distance), so the test
-reads the graded lane-raster IoU (``IoU_lane``, :mod:`topomask.metrics.raster_iou`).
+baselines scored by the harness on the same frames. It trains :data:`STEPS` steps of :data:`BATCH` frame at a
+base learning rate of :data:`LR` (the recipe's 2e-3 over 500 steps gave mask IoU 0.303) in fp32, the precision
+named on the command line so that every CPU kind runs the same kind of kernels. At this budget every OpenLane-V2
+detection score is still 0 for the model and the baselines alike (a lane counts only within 1-3 m Fréchet
+distance), so the test reads the graded lane-raster IoU (``IoU_lane``, :mod:`topomask.metrics.raster_iou`).
 
-Measured with one thread against the constant baseline's 0.194 (retrieval 0.164): mask IoU 0.471 (seed 0) on a
-2-core AVX2 AMD (300 s of training), 0.314 / 0.340 / 0.305 (seeds 0 / 1 / 2) on a 2-core AVX-512 AMD. 150 steps at
-6e-3 gave 0.350 / 0.263 (seeds 0 / 1, AVX-512), too close to the bar, and 100 steps at 4e-3 0.145 / 0.139 (seeds
-0 / 1, AVX2), below it. The assertion asks for a ``MARGIN`` of 0.05 (0.244).
+Measured with one thread against the constant baseline's 0.194 (retrieval 0.164), two trainings at a time on a
+2-core AVX-512 AMD as under xdist: 240 steps of 1 frame gave mask IoU 0.443 / 0.343 / 0.374 / 0.322 (seeds 0 / 1
+/ 2 / 3) in 138-146 s; 200 steps of 1 frame 0.344 / 0.317 / 0.294 / 0.265 in about 120 s, too close to the bar for
+seed 3. The recipe's batch of 2 costs twice a step for no better score: 200 steps of 2 frames gave 0.314 / 0.340 /
+0.305 (seeds 0 / 1 / 2; about 200 s in the suite), 0.471 (seed 0) on a 2-core AVX2 AMD. Fewer steps at a higher
+rate fell short: 150 steps of 2 at 6e-3 gave 0.350 / 0.263, 120 steps at 6e-3 with 20 warm-up steps 0.253 / 0.147
+(seeds 0 / 1), 100 steps at 4e-3 0.145 / 0.139 (AVX2). The assertion asks for a ``MARGIN`` of 0.05 (0.244).
 ``TOPOMASK_SKIP_GENERALIZATION=1`` leaves it out of a quick local run.
 """
 
@@ -29,7 +32,8 @@ import pytest
 
 from topomask.gt import read_collection
 
-STEPS = 200
+STEPS = 240
+BATCH = 1
 LR = 4e-3
 MARGIN = 0.05
 
@@ -40,8 +44,8 @@ MARGIN = 0.05
                     reason="TOPOMASK_SKIP_GENERALIZATION=1: the ~2 min training was left out on request")
 def test_cpu_recipe_beats_the_constant_baseline_on_held_out_drives(tmp_path: Path) -> None:
     env = dict(os.environ, TOPOMASK_RUNS=str(tmp_path / "runs"), TOPOMASK_CACHE=str(tmp_path / "cache"))
-    args = ["data=synthetic_tiny", f"trainer.max_steps={STEPS}", f"model.optim.lr={LR}", "trainer.precision=32-true",
-            "trainer.enable_progress_bar=false"]
+    args = ["data=synthetic_tiny", f"trainer.max_steps={STEPS}", f"data.global_batch_size={BATCH}",
+            f"model.optim.lr={LR}", "trainer.precision=32-true", "trainer.enable_progress_bar=false"]
     proc = subprocess.run([sys.executable, "-m", "topomask.run", *args], cwd=tmp_path, env=env, capture_output=True,
                           text=True, timeout=1800)
     assert proc.returncode == 0, f"stdout:\n{proc.stdout[-4000:]}\nstderr:\n{proc.stderr[-4000:]}"
