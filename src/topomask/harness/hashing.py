@@ -65,10 +65,20 @@ def train_hash(cfg: DictConfig) -> str:
     return digest(training_view(cfg))
 
 
+def _resolved_key(cfg: DictConfig, key: str) -> Any:
+    """``_resolved(cfg).get(key)`` without resolving the rest of ``cfg`` (a report resolves two configs per cell,
+    and the whole config's resolution was most of a report's time)."""
+    if key not in cfg:
+        return None
+    node = cfg._get_node(key)
+    if OmegaConf.is_config(node):
+        return OmegaConf.to_container(node, resolve=True, throw_on_missing=False)
+    return _resolved(OmegaConf.masked_copy(cfg, [key]))[key]
+
+
 def eval_view(cfg: DictConfig, trained: str) -> dict[str, Any]:
     """The eval-time part of ``cfg`` plus the hash of the training run ``trained`` it applies to."""
-    full = _resolved(cfg)
-    view = {key: full.get(key) for key in EVAL_KEYS}
+    view = {key: _resolved_key(cfg, key) for key in EVAL_KEYS}
     view["train_hash"] = trained
     return view
 
