@@ -6,9 +6,11 @@ import shlex
 from pathlib import Path
 
 import pytest
+from omegaconf import OmegaConf
 from toy_cli import TOY
 
 import topomask.report as report
+from topomask.harness.hashing import EVAL_KEYS, eval_view
 from topomask.harness.sweeps import sweep_cells, sweep_file
 from topomask.harness.tables import TableSpec
 from topomask.harness.tasks import TASKS
@@ -40,6 +42,9 @@ def test_sweep_resolves_and_every_cell_validates(name: str) -> None:
     for cell in cells:
         assert cell.cfg.sweep_name == name
         validate(cell.cfg, cell.choices)
+        # eval_view resolves only its keys: it must give what resolving the whole config gives (no eval hash moves)
+        full = OmegaConf.to_container(cell.cfg, resolve=True, throw_on_missing=False)
+        assert eval_view(cell.cfg, "t") == {**{key: full.get(key) for key in EVAL_KEYS}, "train_hash": "t"}
 
 
 def test_enhancement_rows_differ_only_in_the_enhancements() -> None:
