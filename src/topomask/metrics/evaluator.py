@@ -73,6 +73,7 @@ def evaluate_frame(gt: Frame, pred: Frame, modes: Sequence[str]) -> FrameResult:
     chamfer_match = [match_frame(chamfer, pred.lane_confidence, t) for t in CHAMFER_THRESHOLDS]
 
     iou = iou_distance_matrix(gt.traffic_boxes, pred.traffic_boxes)
+    te_match = match_frame(iou, pred.traffic_confidence, IOU_THRESHOLD)
     if len(gt.traffic_boxes) or len(pred.traffic_boxes):
         traffic = []
         for attribute in range(N_TRAFFIC_ATTRIBUTES):
@@ -81,9 +82,8 @@ def evaluate_frame(gt: Frame, pred: Frame, modes: Sequence[str]) -> FrameResult:
             conf = pred.traffic_confidence[p]
             traffic.append((match_frame(iou[g][:, p], conf, IOU_THRESHOLD), conf, int(g.sum())))
     else:  # no element on either side: every attribute's (empty) match, as the loop gives it, at a 13th of its cost
-        traffic = [(match_frame(iou, pred.traffic_confidence, IOU_THRESHOLD), pred.traffic_confidence, 0)]
-        traffic *= N_TRAFFIC_ATTRIBUTES
-    te_inverse = gt_to_prediction(match_frame(iou, pred.traffic_confidence, IOU_THRESHOLD), len(gt.traffic_boxes))
+        traffic = [(te_match, pred.traffic_confidence, 0)] * N_TRAFFIC_ATTRIBUTES
+    te_inverse = gt_to_prediction(te_match, len(gt.traffic_boxes))
 
     lclc_aps: dict[str, np.ndarray] = {}
     lcte_aps: dict[str, np.ndarray] = {}

@@ -95,9 +95,14 @@ def _points(value: Any, where: str, shape_last: tuple[int, ...], min_rows: int) 
     return value
 
 
+def _all_finite(arrays: list[np.ndarray]) -> bool:
+    """One vectorised NaN/inf check over a frame's instances' points."""
+    return not arrays or bool(np.isfinite(np.concatenate(arrays)).all())
+
+
 def _finite(arrays: list[np.ndarray], wheres: list[str]) -> None:
-    """One vectorised NaN/inf check over a frame's instances; on failure, name the first bad one."""
-    if arrays and not np.isfinite(np.concatenate(arrays)).all():
+    """:func:`_all_finite`; on failure, name the first bad instance."""
+    if not _all_finite(arrays):
         bad = next(k for k, a in enumerate(arrays) if not np.isfinite(a).all())
         raise EvaluationInputError(f"{wheres[bad]}: 'points' must be finite numbers (found NaN/inf)")
 
@@ -141,6 +146,9 @@ def _unique_id(item: Any, where: str, index: int, seen: dict[Any, str], kind: st
     return instance_id, item_where
 
 
+_MISSING = object()
+
+
 def _instances_fast(items: list[Any], shape_last: tuple[int, ...], min_rows: int, confidence: bool,
                     ids: list[Any]) -> tuple[list[np.ndarray], list[float]] | None:
     """The points (and confidences) of well-formed instances, appending their ids to ``ids``; None as soon as one
@@ -165,9 +173,6 @@ def _instances_fast(items: list[Any], shape_last: tuple[int, ...], min_rows: int
     return points, confidences
 
 
-_MISSING = object()
-
-
 def _parse_frame_fast(token: Any, content: Any, is_prediction: bool) -> Frame | None:
     """:func:`parse_frame` for a frame every check of which passes, or None (then parse_frame's own checks name
     what is wrong). Accepts a subset of what parse_frame accepts (plain dicts and lists, ndarray points, float
@@ -180,11 +185,11 @@ def _parse_frame_fast(token: Any, content: Any, is_prediction: bool) -> Frame | 
     traffic_raw = traffic_raw or []
     ids: list[Any] = []
     lanes = _instances_fast(lanes_raw, (3,), 1 if is_prediction else 2, is_prediction, ids)
-    if lanes is None or (lanes[0] and not np.isfinite(np.concatenate(lanes[0])).all()):
+    if lanes is None or not _all_finite(lanes[0]):
         return None
     n_lane_ids = len(ids)
     traffic = _instances_fast(traffic_raw, (2,), 2, is_prediction, ids)
-    if traffic is None or (traffic[0] and not np.isfinite(np.concatenate(traffic[0])).all()):
+    if traffic is None or not _all_finite(traffic[0]):
         return None
     try:
         if len(set(ids)) != len(ids):
