@@ -1,4 +1,4 @@
-"""topomask.io: atomic writes and the collector-paused pickle load."""
+"""topomask.io.load_pickle: the pickle, loaded with the garbage collector paused and its state restored."""
 
 from __future__ import annotations
 

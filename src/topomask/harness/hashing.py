@@ -68,12 +68,12 @@ def train_hash(cfg: DictConfig) -> str:
 def _resolved_key(cfg: DictConfig, key: str) -> Any:
     """``_resolved(cfg).get(key)`` without resolving the rest of ``cfg`` (a report resolves two configs per cell,
     and the whole config's resolution was most of a report's time)."""
+    if OmegaConf.is_missing(cfg, key):  # before `in`, which is False for a missing value
+        return "???"  # what to_container(throw_on_missing=False) leaves for it
     if key not in cfg:
         return None
-    node = cfg._get_node(key)
-    if OmegaConf.is_config(node):
-        return OmegaConf.to_container(node, resolve=True, throw_on_missing=False)
-    return _resolved(OmegaConf.masked_copy(cfg, [key]))[key]
+    value = cfg[key]  # interpolations resolve against the whole config
+    return OmegaConf.to_container(value, resolve=True, throw_on_missing=False) if OmegaConf.is_config(value) else value
 
 
 def eval_view(cfg: DictConfig, trained: str) -> dict[str, Any]:
