@@ -30,6 +30,7 @@ import tempfile
 import time
 import tracemalloc
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -109,6 +110,11 @@ def write_case(folder: Path, n_frames: int, lanes: bool = False) -> None:
     (folder / "pred1.pkl").write_bytes(pickle.dumps({**pred, "results": {one: pred["results"][one]}}, protocol=4))
 
 
+def iqr(values: Any) -> float:
+    """Interquartile range."""
+    return float(np.subtract(*np.percentile(values, [75, 25])))
+
+
 def time_cli(folder: Path, pairs: int = 21) -> dict[str, float]:
     """The CLI's cost of the case's frames beyond its first: ``python -m topomask.evaluate --json`` on the case and
     on its first frame alone, alternating ``pairs`` times (a drift of the machine's speed cancels in each pair).
@@ -130,9 +136,6 @@ def time_cli(folder: Path, pairs: int = 21) -> dict[str, float]:
         many.append(run("gt.pkl", "pred.pkl"))
         one.append(run("gt1.pkl", "pred1.pkl"))
     wall, cpu = (np.subtract([m[k] for m in many], [o[k] for o in one]) for k in (0, 1))
-    def iqr(x: np.ndarray) -> float:
-        return float(np.subtract(*np.percentile(x, [75, 25])))
-
     return {"wall": float(np.median(wall)), "wall_iqr": iqr(wall), "cpu": float(np.median(cpu)), "cpu_iqr": iqr(cpu),
             "many": float(np.median([m[0] for m in many])), "one": float(np.median([o[0] for o in one]))}
 
@@ -157,7 +160,7 @@ def time_fresh_processes(folder: Path, runs: int = 11) -> tuple[float, float]:
         out = subprocess.run([sys.executable, "-c", _FRESH_PROCESS, str(folder)], check=True, capture_output=True,
                              text=True).stdout
         seconds.append(float(out.rsplit("SECONDS", 1)[1]))
-    return float(np.median(seconds)), float(np.subtract(*np.percentile(seconds, [75, 25])))
+    return float(np.median(seconds)), iqr(seconds)
 
 
 def cli_basis(args: argparse.Namespace, python: Path) -> None:
