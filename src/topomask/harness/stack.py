@@ -141,8 +141,14 @@ def te_enabled(cfg: DictConfig) -> bool:
 
 def _world_overrides(cfg: DictConfig) -> dict[str, Any]:
     """The synthetic world's config beyond preset and seed: traffic elements exactly when the branch is on (a
-    lane-only run reads the lane-only world, byte for byte the one it read before traffic elements existed)."""
-    return {"traffic_elements": True} if te_enabled(cfg) else {}
+    lane-only run reads the lane-only world, byte for byte the one it read before traffic elements existed), and
+    the fields of the optional ``data.world`` node (:class:`topomask.synth.WorldConfig` field names, e.g.
+    ``first_city``: the pre-training world of ``bev.weights=synthetic``, :mod:`topomask.harness.pretrain`)."""
+    overrides: dict[str, Any] = {"traffic_elements": True} if te_enabled(cfg) else {}
+    world = cfg.data.get("world")
+    if world:
+        overrides.update(OmegaConf.to_container(world, resolve=True))
+    return overrides
 
 
 def world_config(cfg: DictConfig) -> Any:

@@ -28,9 +28,10 @@ HEIGHT_GRID_MARGIN_M = 320.0
 STREAM_STYLE, STREAM_TERRAIN, STREAM_NETWORK, STREAM_MAP, STREAM_TEXTURE, STREAM_SCENERY = range(1, 7)
 
 
-def city_group(index: int, n_cities: int) -> int:
-    """City group 0 / 1 / 2, the analogues of AV2's PIT / MIA / REST, as equal as possible."""
-    return min(2, index * 3 // n_cities)
+def city_group(index: int, n_cities: int, first_city: int = 0) -> int:
+    """City group 0 / 1 / 2 of city ``index`` of a world of ``n_cities`` from ``first_city``, the analogues of
+    AV2's PIT / MIA / REST, as equal as possible."""
+    return min(2, (index - first_city) * 3 // n_cities)
 
 
 @dataclass
@@ -87,10 +88,10 @@ class City:
             self._scenery = make_scenery(self.cmap, self.style, self.terrain, rng)
         return self._scenery
 
-    def describe(self, n_cities: int) -> dict:
+    def describe(self, n_cities: int, first_city: int = 0) -> dict:
         return {
             "index": self.index,
-            "group": city_group(self.index, n_cities),
+            "group": city_group(self.index, n_cities, first_city),
             "origin_m": self.origin.tolist(),
             "extent_m": self.extent_m,
             "style": self.style.to_dict(),

@@ -53,6 +53,10 @@ class WorldConfig:
     3.0-3.8 m); ``city_extent_m`` is the side of the square each city's street network covers.
     ``traffic_elements`` adds traffic lights and road signs (`traffic.py`) and their per-keyframe
     front-camera boxes (``<log>/topomask_traffic_elements.json``); off, the world is the lane-only one.
+    ``first_city`` is the index of the world's first city: its cities are ``first_city .. first_city +
+    n_cities - 1``, each with the code, archetype (index mod 6) and random streams of that index. A world
+    with ``first_city=6`` and 6 cities (GLN .. LRS) shares no city, road network, drive or lane id with the
+    default one (AVN .. FRN), only the six archetypes' ranges: the synthetic pre-training world.
     """
 
     preset: str = "default"
@@ -72,14 +76,23 @@ class WorldConfig:
     camera: CameraConfig = field(default_factory=CameraConfig)
     lidar: LidarConfig = field(default_factory=LidarConfig)
     traffic_elements: bool = False
+    first_city: int = 0
 
     def to_dict(self) -> dict[str, Any]:
-        """The config as a dict; ``traffic_elements`` only when on, so a lane-only world's ``world.json``
-        and cache key are byte-identical to those of worlds generated before the field existed."""
+        """The config as a dict; ``traffic_elements`` only when on and ``first_city`` only when not 0, so a
+        lane-only world from city 0's ``world.json`` and cache key are byte-identical to those of worlds generated
+        before the fields existed."""
         d = dataclasses.asdict(self)
         if not self.traffic_elements:
             d.pop("traffic_elements")
+        if self.first_city == 0:
+            d.pop("first_city")
         return d
+
+    @property
+    def city_indices(self) -> range:
+        """The indices of the world's cities (into :data:`CITY_CODES`)."""
+        return range(self.first_city, self.first_city + self.n_cities)
 
 
 PRESETS: dict[str, dict[str, Any]] = {
@@ -108,6 +121,12 @@ def validate(cfg: WorldConfig) -> WorldConfig:
         "n_cities",
         f"3..{len(CITY_CODES)} (three city groups are needed for the far folds)",
         cfg.n_cities,
+    )
+    _require(
+        isinstance(cfg.first_city, int) and 0 <= cfg.first_city <= len(CITY_CODES) - cfg.n_cities,
+        "first_city",
+        f"an integer in 0..{len(CITY_CODES) - cfg.n_cities} (first_city + n_cities <= {len(CITY_CODES)} city codes)",
+        cfg.first_city,
     )
     _require(cfg.logs_per_city >= 1, "logs_per_city", ">= 1", cfg.logs_per_city)
     _require(2 <= cfg.keyframes_per_log <= 200, "keyframes_per_log", "2..200", cfg.keyframes_per_log)

@@ -273,7 +273,7 @@ def generate_world(cfg: WorldConfig, out: str | os.PathLike[str] | None = None, 
     logs_dir = tmp / "logs"
     logs_dir.mkdir(parents=True)
     _init_worker(cfg)
-    cities = [_city(cfg, i) for i in range(cfg.n_cities)]
+    cities = [_city(cfg, i) for i in cfg.city_indices]
     plans = [p for c in cities for p in plan_logs(cfg, c)]
     tasks = [(p, str(logs_dir)) for p in plans]
     meta: dict[str, Any] = {}
@@ -309,7 +309,7 @@ def world_description(cfg: WorldConfig, cities: list[City], logs: dict[str, Any]
     """The ``world.json`` document."""
     groups: list[list[str]] = [[], [], []]
     for c in cities:
-        groups[city_group(c.index, len(cities))].append(c.code)
+        groups[city_group(c.index, len(cities), cfg.first_city)].append(c.code)
     folds = {
         name: {"train": [x for g in tr for x in groups[g]], "val": [x for g in va for x in groups[g]]}
         for name, (tr, va) in FAR_FOLDS.items()
@@ -324,6 +324,6 @@ def world_description(cfg: WorldConfig, cities: list[City], logs: dict[str, Any]
         "city_groups": {"PIT_like": groups[0], "MIA_like": groups[1], "REST_like": groups[2]},
         "far_folds": folds,
         "zones": {c.code: {k: [v.round(2).tolist()] for k, v in c.zones.items()} for c in cities},
-        "cities": {c.code: c.describe(len(cities)) for c in cities},
+        "cities": {c.code: c.describe(len(cities), cfg.first_city) for c in cities},
         "logs": logs,
     }
