@@ -129,6 +129,18 @@ submission:
 # hash to (so `task=eval decode.tau=0.5` re-scores the default training); or a run directory.
 eval_run: null
 
+# bev.weights=synthetic: the start made by a synthetic pre-training (topomask.harness.pretrain). This node, merged
+# over the job's own config, is the pre-training job's: a training run with its own record and hash (made by the
+# first job that asks for it, reused by the rest), whose hash enters the hash of every job that starts from it.
+# Not part of any other hash.
+pretrain:
+  data:
+    world: {first_city: 6}     # cities GLN .. LRS: no city, road network, drive or lane id of the AVN .. FRN world
+  split: {name: original, release_file: null}
+  seed: 0
+  bev: {weights: null}
+  trainer: {max_steps: 1500}   # the CPU recipe's schedule
+
 # the raw-output cache (topomask.harness.raw_cache) keeps each query's mask, offset and height only at the pixels
 # whose mask probability is at least min_prob: an eval at a lower decode.tau computes the cache again
 raw_cache:

@@ -5,7 +5,8 @@ A training run is identified by the resolved values of its training-relevant key
 ``hashing.data_exclude``), plus the pipeline's data fingerprint (generator / GT versions).
 The traffic-element group ``te`` enters the hash only when ``te.enabled`` is true: with the branch off
 the model, data and losses are exactly the lane-only ones, so a lane-only run keeps the hash (and the
-record) it had before the branch existed.
+record) it had before the branch existed. A run that starts from the synthetic pre-training (``bev.weights=
+synthetic``) adds the pre-training run's hash (:mod:`topomask.harness.pretrain`).
 Decoding, topology mode, output types, loggers, launchers, paths and the sweep name are left out,
 so two tables that need the same training share one run, whatever order or file the overrides
 came from. An eval run is keyed by the training hash plus the
@@ -21,6 +22,7 @@ from typing import Any, Final
 from omegaconf import DictConfig, OmegaConf
 
 from topomask.harness.pipeline import data_fingerprint
+from topomask.harness.pretrain import pretraining_config, wants_pretraining
 
 HASH_LENGTH: Final[int] = 16
 EVAL_KEYS: Final[tuple[str, ...]] = ("decode", "topology", "output")
@@ -57,6 +59,8 @@ def training_view(cfg: DictConfig) -> dict[str, Any]:
     fingerprint = data_fingerprint(cfg)
     if fingerprint is not None:
         view["data_fingerprint"] = fingerprint
+    if wants_pretraining(cfg):  # the start is the pre-training run: its identity is part of this one's
+        view["pretraining"] = train_hash(pretraining_config(cfg))
     return view
 
 

@@ -33,7 +33,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from tqdm.auto import tqdm
 
-from topomask.harness import raw_cache, tracking
+from topomask.harness import pretrain, raw_cache, tracking
 from topomask.harness.batch import batch_facts
 from topomask.harness.hashing import eval_hash, train_hash
 from topomask.harness.jobs import (
@@ -173,19 +173,22 @@ def _next_attempt(job_dir: Path, resumed_from: int | None) -> int:
     return len(attempts)
 
 
-def fit(cfg: DictConfig, job_dir: Path, overrides: list[str] | None = None
+def fit(cfg: DictConfig, job_dir: Path, overrides: list[str] | None = None, start_from: Path | None = None
         ) -> tuple[pl.LightningModule, pl.LightningDataModule, dict[str, Any]]:
     """Fit the configured model in ``job_dir``, resuming from ``last.ckpt`` when present (``overrides``: the
-    invocation's, for the trackers' parameters).
+    invocation's, for the trackers' parameters); a fresh fit starts from the weights of the training run
+    ``start_from`` when given (the synthetic pre-training, :func:`topomask.harness.pretrain.load_pretrained`).
 
     Returns the fitted module, the datamodule and facts for the record (resumed step, steps, timings: ``fit_s``
-    wall and ``fit_cpu_s`` CPU seconds of this process, all its threads, of this attempt's fit).
+    wall and ``fit_cpu_s`` CPU seconds of this process, all its threads, of this attempt's fit; ``pretrained``:
+    what was loaded from ``start_from``).
     """
     pl.seed_everything(int(cfg.seed), workers=True, verbose=False)
     datamodule = builder(cfg, "datamodule")(cfg)
     module = builder(cfg, "module")(cfg)
     ckpt = last_checkpoint(job_dir)
     resumed_from = checkpoint_step(ckpt) if ckpt is not None else None
+    pretrained = pretrain.load_pretrained(module, start_from) if start_from is not None and ckpt is None else None
     attempt = _next_attempt(job_dir, resumed_from)
     trainer = build_trainer(cfg, job_dir, attempt, run_name=job_dir.name, overrides=overrides)
     if resumed_from is not None:
@@ -203,6 +206,7 @@ def fit(cfg: DictConfig, job_dir: Path, overrides: list[str] | None = None
         "checkpoint": str(final),
         "attempt": attempt,
         "batch": batch_facts(trainer),
+        "pretrained": pretrained,
     }
     return module, datamodule, facts
 
@@ -227,8 +231,13 @@ def train(cfg: DictConfig, overrides: list[str] | None = None) -> TaskResult:
         return evaluate(cfg, overrides, trained_dir=job)
 
     def work() -> TaskResult:
+        start_from = None
+        if pretrain.wants_pretraining(cfg):  # made by the first job that needs it, skipped by the rest
+            print(f"[topomask] bev.weights=synthetic: the synthetic pre-training run first ({key} starts from it)")
+            start_from = train(pretrain.pretraining_config(cfg), overrides).trained_dir
+            print(f"[topomask] {key} starts from the synthetic pre-training {start_from}")
         start = time.perf_counter()
-        module, datamodule, facts = fit(cfg, job, overrides)
+        module, datamodule, facts = fit(cfg, job, overrides, start_from)
         if rank != 0:
             return TaskResult("trained (rank > 0: no record)", job, None, job)
         raw_key = data_key(cfg)
@@ -254,6 +263,7 @@ def train(cfg: DictConfig, overrides: list[str] | None = None) -> TaskResult:
                 "batch": facts["batch"],
                 "raw_cache_key": raw_key,
                 "eval_record": str(evaluation.record_path),
+                **({"pretrained": facts["pretrained"]} if facts["pretrained"] else {}),
             },
         )
         tracking.log_training_record(cfg, job, record, write_record(job, record))

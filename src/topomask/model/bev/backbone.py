@@ -64,8 +64,10 @@ def _imagenet_resnet(depth: str) -> nn.Module:
 
 
 def load_resnet(depth: str, weights: str | os.PathLike[str] | None) -> nn.Module:
-    """A torchvision ResNet with ``weights``: ``None`` (random init), ``"imagenet"`` (torchvision download) or a
-    path to a local ``state_dict`` file (a torchvision ResNet checkpoint; ``fc.*`` keys may be absent).
+    """A torchvision ResNet with ``weights``: ``None`` (random init), ``"imagenet"`` (torchvision download), a
+    path to a local ``state_dict`` file (a torchvision ResNet checkpoint; ``fc.*`` keys may be absent), or
+    ``"synthetic"``: random init here, the whole model's state then loaded from its synthetic pre-training run by
+    the harness before the first step (:mod:`topomask.harness.pretrain`).
 
     Raises:
         ValueError: unknown ``depth``; FileNotFoundError: the weights file does not exist;
@@ -75,7 +77,7 @@ def load_resnet(depth: str, weights: str | os.PathLike[str] | None) -> nn.Module
     if depth not in RESNETS:
         raise ValueError(f"backbone depth must be one of {sorted(RESNETS)}, got {depth!r}")
     build, _, _ = RESNETS[depth]
-    if weights is None:
+    if weights is None or weights == "synthetic":
         return build(weights=None)
     if weights == "imagenet":
         return _imagenet_resnet(depth)
