@@ -17,6 +17,7 @@ from pathlib import Path
 
 import pytest
 
+import topomask.diagnose as diagnose
 import topomask.report as report
 import topomask.viz as viz
 from tests.harness.toy_cli import InProcessRun, run_in_process
@@ -82,3 +83,16 @@ def test_tiny_run_on_the_real_stack(tmp_path: Path, monkeypatch: pytest.MonkeyPa
         assert viz.main([*command[3:], "--output-type", "fusion", "--out", "figs"]) == 0
     written = [tmp_path / line for line in pictures.getvalue().split() if line.endswith(".png")]
     assert len(written) == 2 and all(p.stat().st_size > 1000 for p in written)
+
+    # the extent diagnosis of the same run: every evaluation frame and GT lane, the confident predictions counted
+    gt = viz.run_inputs(train_record.parent, [])[2]
+    results = viz.decode_frames(*viz.run_inputs(train_record.parent, [])[:2], "mask")
+    with contextlib.redirect_stdout(io.StringIO()) as printed:
+        assert diagnose.main([str(train_record.parent), "--min-confidence", "0.1", "--json", "diag.json"]) == 0
+    figures = json.loads((tmp_path / "diag.json").read_text())
+    assert figures["frames"] == len(gt) > 0
+    assert figures["gt_lanes"] == sum(len(f["annotation"]["lane_centerline"]) for f in gt.values()) > 0
+    assert figures["predictions"] == sum(lane["confidence"] >= 0.1 for r in results.values()
+                                         for lane in r["predictions"]["lane_centerline"])
+    assert f"{figures['frames']} frames, {figures['gt_lanes']} GT lanes" in printed.getvalue()
+    assert diagnose.main([str(tmp_path / "runs")]) == 1  # not a training run: a message, no traceback

@@ -13,9 +13,10 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Mapping
 from pathlib import Path
 
-from omegaconf import OmegaConf
+from omegaconf import DictConfig, OmegaConf
 
 from topomask.harness.figures import draw_bev, draw_cameras
 from topomask.harness.jobs import data_key
@@ -25,8 +26,13 @@ from topomask.harness.records import read_record
 from topomask.harness.resolvers import register_resolvers
 
 
-def render_run(trained_dir: Path, frames: list[int], output_type: str, out: Path, overrides: list[str]) -> list[Path]:
-    """Draw ``frames`` (indices into the sorted evaluation frames) of the run in ``trained_dir``."""
+def run_inputs(trained_dir: Path, overrides: list[str]) -> tuple[DictConfig, RawCache, dict]:
+    """The config (the run's, with ``decode.*`` ``overrides``), cached raw outputs and GT frames of the finished
+    training run in ``trained_dir``.
+
+    Raises:
+        FileNotFoundError: not a finished training run, or it has no cached raw outputs.
+    """
     register_resolvers()
     record = read_record(trained_dir)
     if record is None:
@@ -35,14 +41,23 @@ def render_run(trained_dir: Path, frames: list[int], output_type: str, out: Path
     raw_file = cache_path(trained_dir, data_key(cfg))
     if not raw_file.is_file():
         raise FileNotFoundError(f"{raw_file}: no cached raw outputs; run `python -m topomask.run task=eval` first")
-    raw = RawCache(raw_file)
-    gt = builder(cfg, "ground_truth")(cfg)
+    return cfg, RawCache(raw_file), builder(cfg, "ground_truth")(cfg)
+
+
+def decode_frames(cfg: DictConfig, raw: Mapping, output_type: str) -> dict:
+    """The submission ``results`` of ``output_type`` for the raw frames ``raw``, under ``cfg``'s decode settings."""
+    decode_cfg = OmegaConf.to_container(cfg.decode, resolve=True)
+    return builder(cfg, "decoder")(raw, output_type=output_type, decode=decode_cfg, cfg=cfg)["results"]
+
+
+def render_run(trained_dir: Path, frames: list[int], output_type: str, out: Path, overrides: list[str]) -> list[Path]:
+    """Draw ``frames`` (indices into the sorted evaluation frames) of the run in ``trained_dir``."""
+    cfg, raw, gt = run_inputs(trained_dir, overrides)
     keys = sorted(raw)
     chosen = {keys[i]: raw[keys[i]] for i in frames if i < len(keys)}
     if not chosen:
         raise IndexError(f"frames {frames} out of range: the run has {len(keys)} evaluation frames")
-    decode_cfg = OmegaConf.to_container(cfg.decode, resolve=True)
-    predictions = builder(cfg, "decoder")(chosen, output_type=output_type, decode=decode_cfg, cfg=cfg)["results"]
+    predictions = decode_frames(cfg, chosen, output_type)
     from topomask.harness.stack import dataset
 
     data_root = Path(dataset(cfg)["data_root"])
