@@ -8,6 +8,9 @@ included). After each step count in ``--steps`` the training clock is paused and
 ``fusion`` outputs are decoded with ``cfg.decode`` and scored in the v1.1 topology mode. The
 empty / constant / retrieval baselines (``topomask.baselines``) are scored on the same frames.
 
+``--set bev.weights=synthetic`` starts from the harness's synthetic pre-training run (``topomask.harness.pretrain``;
+trained first into the runs folder if it has no record yet), as a ``python -m topomask.run`` job would.
+
 One run is evaluated along the way, so a point at ``n`` steps has the learning rate schedule of a
 ``max(--steps)``-step run (warm-up, then poly decay to 0 at the last step), not that of a run
 trained for ``n`` steps. "Training minutes" is the wall time of the optimisation steps on this
@@ -36,7 +39,7 @@ import torch
 from hydra import compose, initialize_config_dir
 from omegaconf import DictConfig, OmegaConf
 
-from topomask.harness import stack
+from topomask.harness import pretrain, stack
 from topomask.harness.resolvers import CONF_DIR, register_resolvers
 from topomask.lit.datamodule import collate
 from topomask.lit.module import raw_frame_outputs
@@ -129,6 +132,9 @@ def run_curve(overrides: list[str], steps: list[int], stride: int, baselines: bo
     pl.seed_everything(int(cfg.seed), workers=True, verbose=False)
     datamodule = stack.datamodule(cfg)
     module = stack.module(cfg)
+    if pretrain.wants_pretraining(cfg):  # bev.weights=synthetic: the harness's pre-training run (made if missing)
+        facts = pretrain.load_pretrained(module, pretrain.pretrained_run(cfg))
+        print(f"starting from {facts['run']} ({facts['loaded']} of {facts['entries']} entries)", flush=True)
     score, gt = val_scorer(cfg, datamodule, stride)
     points = CurvePoints(steps, score)
     trainer = pl.Trainer(accelerator="cpu", devices=1, max_steps=schedule, precision=cfg.trainer.precision,

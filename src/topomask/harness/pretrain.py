@@ -61,6 +61,14 @@ def pretraining_config(cfg: DictConfig) -> DictConfig:
     return merged
 
 
+def pretrained_run(cfg: DictConfig, overrides: list[str] | None = None) -> Path:
+    """The folder of ``cfg``'s synthetic pre-training run, trained first if no record of it exists (a training
+    job like any other: ``topomask.harness.tasks.train``, which skips a finished run)."""
+    from topomask.harness.tasks import train
+
+    return train(pretraining_config(cfg), overrides).trained_dir
+
+
 def load_pretrained(module: nn.Module, trained_dir: Path) -> dict[str, Any]:
     """Load into ``module`` every entry of the pre-training run ``trained_dir``'s ``checkpoints/last.ckpt`` state
     whose name and shape match; returns the facts for the record (the run, counts, what was left out).

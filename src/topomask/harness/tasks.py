@@ -234,7 +234,7 @@ def train(cfg: DictConfig, overrides: list[str] | None = None) -> TaskResult:
         start_from = None
         if pretrain.wants_pretraining(cfg):  # made by the first job that needs it, skipped by the rest
             print(f"[topomask] bev.weights=synthetic: the synthetic pre-training run first ({key} starts from it)")
-            start_from = train(pretrain.pretraining_config(cfg), overrides).trained_dir
+            start_from = pretrain.pretrained_run(cfg, overrides)
             print(f"[topomask] {key} starts from the synthetic pre-training {start_from}")
         start = time.perf_counter()
         module, datamodule, facts = fit(cfg, job, overrides, start_from)
