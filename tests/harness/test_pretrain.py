@@ -97,6 +97,7 @@ def test_pretraining_refuses_real_data_and_a_pretraining_of_itself() -> None:
         pretraining_config(_cfg("bev.weights=synthetic", "pretrain.bev.weights=synthetic"))
 
 
+@pytest.mark.slow
 def test_a_job_pretrains_first_starts_from_every_weight_and_a_rerun_skips_both(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     torch_threads = torch.get_num_threads()
