@@ -85,8 +85,8 @@ def test_tiny_run_on_the_real_stack(tmp_path: Path, monkeypatch: pytest.MonkeyPa
     assert len(written) == 2 and all(p.stat().st_size > 1000 for p in written)
 
     # the extent diagnosis of the same run: every evaluation frame and GT lane, the confident predictions counted
-    gt = viz.run_inputs(train_record.parent, [])[2]
-    results = viz.decode_frames(*viz.run_inputs(train_record.parent, [])[:2], "mask")
+    cfg, raw, gt = viz.run_inputs(train_record.parent, [])
+    results = viz.decode_frames(cfg, raw, "mask")
     with contextlib.redirect_stdout(io.StringIO()) as printed:
         assert diagnose.main([str(train_record.parent), "--min-confidence", "0.1", "--json", "diag.json"]) == 0
     figures = json.loads((tmp_path / "diag.json").read_text())

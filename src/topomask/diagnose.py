@@ -16,6 +16,7 @@ import sys
 from pathlib import Path
 
 from topomask.io import write_json_atomic
+from topomask.lit.predictions import OUTPUT_TYPES
 from topomask.metrics.extent import ExtentDiagnosis, diagnose
 from topomask.viz import decode_frames, run_inputs
 
@@ -49,7 +50,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m topomask.diagnose", description=__doc__.split("\n")[0])
     parser.add_argument("run", type=Path, help="a training run folder (runs/train/<hash>)")
     parser.add_argument("overrides", nargs="*", help="decode.* overrides, e.g. decode.tau=0.7")
-    parser.add_argument("--output-type", default="mask", choices=["bezier", "mask", "fusion"])
+    parser.add_argument("--output-type", default="mask", choices=OUTPUT_TYPES)
     parser.add_argument("--min-confidence", type=float, default=0.5)
     parser.add_argument("--json", type=Path, default=None, help="also write the figures to this JSON file")
     args = parser.parse_intermixed_args(argv)

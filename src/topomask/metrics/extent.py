@@ -27,6 +27,7 @@ from typing import Any, Final
 
 import numpy as np
 
+from topomask.av2.interpolate import interp_arc, polyline_lengths
 from topomask.metrics.distances import UNMATCHED_DISTANCE, lane_distance_matrices
 from topomask.metrics.evaluator import FRECHET_THRESHOLDS
 
@@ -70,25 +71,12 @@ def point_to_polyline(points: np.ndarray, polyline: np.ndarray) -> np.ndarray:
     return np.linalg.norm(points[:, None] - nearest, axis=2).min(axis=1)
 
 
-def _resample(polyline: np.ndarray, n: int) -> np.ndarray:
-    """``n`` points evenly spaced along ``polyline`` (K, 2) by arc length."""
-    arc = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(polyline, axis=0), axis=1))]
-    if arc[-1] == 0:
-        return np.repeat(polyline[:1], n, axis=0)
-    s = np.linspace(0.0, arc[-1], n)
-    return np.stack([np.interp(s, arc, polyline[:, 0]), np.interp(s, arc, polyline[:, 1])], axis=1)
-
-
-def _length(polyline: np.ndarray) -> float:
-    return float(np.linalg.norm(np.diff(polyline[:, :2], axis=0), axis=1).sum())
-
-
 def _frame(gt: list[np.ndarray], pred: list[np.ndarray], rows: dict[str, list[float]]) -> None:
     """Add one frame's per-GT-lane and per-prediction facts to ``rows``."""
     gt2 = [g[:, :2] for g in gt]
     pieces = np.zeros(len(gt), dtype=np.int64)
     covered = [np.zeros(COVERAGE_SAMPLES, dtype=bool) for _ in gt]
-    samples = [_resample(g, COVERAGE_SAMPLES) for g in gt2]
+    samples = [interp_arc(COVERAGE_SAMPLES, g) for g in gt2]
     for p in pred:
         if not gt:
             rows["off"].append(1.0)
@@ -113,8 +101,8 @@ def _frame(gt: list[np.ndarray], pred: list[np.ndarray], rows: dict[str, list[fl
         rows["start_m"].append(float(np.linalg.norm(p[0, :2] - g[0, :2])))
         rows["end_m"].append(float(np.linalg.norm(p[-1, :2] - g[-1, :2])))
         rows["lateral_m"].append(float(point_to_polyline(p[:, :2], gt2[i]).mean()))
-        rows["gt_length_m"].append(_length(g))
-        rows["pred_length_m"].append(_length(p))
+        rows["gt_length_m"].append(float(polyline_lengths(g[:, :2])[-1]))
+        rows["pred_length_m"].append(float(polyline_lengths(p[:, :2])[-1]))
 
 
 def diagnose(gt: Mapping[Any, Mapping[str, Any]], predictions: Mapping[Any, Mapping[str, Any]],
