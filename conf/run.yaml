@@ -44,6 +44,8 @@ defaults:
 # predict: write OpenLane-V2 submissions of a trained run (the one the training keys hash to, or eval_run) for
 #   one part of the data, `predict.split` (test: frames without annotation), one file per output type, at
 #   <train run>/submissions/<split>-<output>.pkl; never a record, never retraining.
+# pretrain: only the synthetic pre-training run a bev.weights=synthetic job starts from (trained, or skipped when
+#   its record exists), e.g. once before a parallel sweep of such jobs.
 task: train
 
 # Name of the sweep (paper table) a job belongs to; sweep files set it. Only used for the Hydra

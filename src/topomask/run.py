@@ -1,4 +1,4 @@
-"""``python -m topomask.run``: the train / eval / prepare / predict tasks under Hydra.
+"""``python -m topomask.run``: the train / eval / prepare / predict / pretrain tasks under Hydra.
 
     python -m topomask.run                              # train the tiny preset on split=original, evaluate
     python -m topomask.run -m split=near,farA,farB,farC # one training run per split
@@ -6,6 +6,7 @@
     python -m topomask.run task=eval decode.tau=0.5     # re-score the trained run, no retraining
     python -m topomask.run task=prepare                 # build / reuse the data and its GT
     python -m topomask.run task=predict predict.split=test  # submissions of the trained run, one per output
+    python -m topomask.run task=pretrain bev.weights=synthetic  # only the synthetic pre-training run
 
 Rerunning a command skips finished jobs, resumes interrupted ones from their last checkpoint and
 reruns failed ones; a failed job is reported and the sweep goes on (docs/harness.md).
@@ -119,7 +120,7 @@ def closing_lines(task: str, result: TaskResult, cache_dir: Path) -> list[str]:
     predict: the submissions folder and the same ``viz`` command. A DDP rank > 0 writes nothing, and says so.
 
     Args:
-        task: ``cfg.task`` (train / eval / prepare / predict).
+        task: ``cfg.task`` (train / eval / prepare / predict / pretrain).
         result: what the task returned.
         cache_dir: ``cfg.data.cache_dir``, where the prepared GT (and a generated world) lives.
     """

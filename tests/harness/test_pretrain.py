@@ -1,6 +1,7 @@
 """The synthetic pre-training of ``bev.weights=synthetic`` (:mod:`topomask.harness.pretrain`): its world shares no
 city, road network, drive or lane id with the default world; its training hash enters the fine-tune's; one job on
-the tiny world makes the pre-training run (its own record), starts from all of its weights, and a rerun skips both.
+the tiny world, after ``task=pretrain`` made the pre-training run (its own record), starts from all of its weights,
+and a rerun skips both; ``task=pretrain`` without ``bev.weights=synthetic`` is refused.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from topomask.harness.pipeline import builder
 from topomask.harness.pretrain import load_pretrained, pretraining_config
 from topomask.harness.records import read_record
 from topomask.harness.sweeps import compose_cell, composer
+from topomask.harness.validate import ConfigError, validate
 from topomask.synth import config_hash, make_config
 from topomask.synth.city import build_city
 from topomask.synth.world import plan_logs
@@ -91,6 +93,14 @@ def test_the_pretraining_run_is_part_of_the_fine_tunes_hash() -> None:
 
 
 def test_pretraining_refuses_real_data_and_a_pretraining_of_itself() -> None:
+    with composer():
+        cell = compose_cell(["task=pretrain", "bev.weights=null"])
+    with pytest.raises(ConfigError, match=re.escape("task=pretrain makes the start of bev.weights=synthetic, but "
+                                                    "bev.weights=None: add bev.weights=synthetic")):
+        validate(cell.cfg, cell.choices)
+    with composer():
+        cell = compose_cell(["task=pretrain", "bev.weights=synthetic"])
+    validate(cell.cfg, cell.choices)
     with pytest.raises(ValueError, match=re.escape("data.source='openlane_v2'")):
         pretraining_config(_cfg("bev.weights=synthetic", "data=openlane_v2", "data.root=/nonexistent"))
     with pytest.raises(ValueError, match=re.escape("pretrain.bev.weights must not be `synthetic`")):
@@ -98,25 +108,30 @@ def test_pretraining_refuses_real_data_and_a_pretraining_of_itself() -> None:
 
 
 @pytest.mark.slow
-def test_a_job_pretrains_first_starts_from_every_weight_and_a_rerun_skips_both(
+def test_task_pretrain_makes_the_start_a_job_loads_every_weight_of_and_a_rerun_skips_both(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     torch_threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
+        made = run_in_process([*TINY, "task=pretrain", "bev.weights=synthetic"], tmp_path, monkeypatch)
+        (pre_dir,) = (tmp_path / "runs" / "train").iterdir()  # the pre-training only: the job is not trained
         first = run_in_process([*TINY, "bev.weights=synthetic"], tmp_path, monkeypatch)
         second = run_in_process([*TINY, "bev.weights=synthetic"], tmp_path, monkeypatch)
     finally:
         torch.set_num_threads(torch_threads)
+    assert made.stdout.count("SKIP training") == 0 and "[topomask] trained: record" in made.stdout
     runs = sorted((tmp_path / "runs" / "train").iterdir())
     assert len(runs) == 2, runs
     records = {run.name: read_record(run) for run in runs}
     (fine_tune,) = [name for name, rec in records.items() if "pretrained" in rec.extra]
     (pre,) = set(records) - {fine_tune}
+    assert pre == pre_dir.name
     facts = records[fine_tune].extra["pretrained"]
     assert facts["train_hash"] == pre and facts["left_out"] == [] and facts["loaded"] == facts["entries"] > 300
     assert records[pre].steps == PRETRAIN_STEPS and records[pre].metrics["mask"]  # its own evaluated record
     assert records[pre].config["data"]["world"] == {"first_city": 6}
-    assert f"starts from the synthetic pre-training {tmp_path / 'runs' / 'train' / pre}" in first.stdout
+    assert f"SKIP training {pre_dir}" in first.stdout  # task=pretrain made it: the job found it
+    assert f"starts from the synthetic pre-training {pre_dir}" in first.stdout
     assert second.stdout.count("SKIP training") == 1 and "pre-training run first" not in second.stdout
     worlds = [json.loads(p.read_text()) for p in (tmp_path / "cache" / "synth").glob("*/world.json")]
     assert sorted(sorted(w["cities"]) for w in worlds) == [["AVN", "BRK", "CDR"], ["GLN", "HRB", "IVR"]]

@@ -1,4 +1,4 @@
-"""The train / eval / prepare / predict tasks behind ``python -m topomask.run``.
+"""The train / eval / prepare / predict / pretrain tasks behind ``python -m topomask.run``.
 
 Contract (``docs/reference/peer-codebases.md``, "Skip and resume": DomainBed's done-file pattern):
 
@@ -14,6 +14,8 @@ Contract (``docs/reference/peer-codebases.md``, "Skip and resume": DomainBed's d
 
 * predict: write a trained run's OpenLane-V2 submissions for one part of the data (``predict.split``, the
   test split included) under ``<train run>/submissions/``; no record.
+* pretrain: the synthetic pre-training run of a ``bev.weights=synthetic`` job, trained (or skipped) and
+  evaluated like any training; the job itself is not trained.
 
 Every record is written atomically and last. Errors write ``failed.json`` and propagate; the
 Hydra entry point (``topomask.run``) reports them and lets the sweep go on.
@@ -536,4 +538,13 @@ def predict(cfg: DictConfig, overrides: list[str] | None = None) -> TaskResult:
     return TaskResult("predicted", out, None, trained_dir)
 
 
-TASKS = {"train": train, "eval": evaluate, "prepare": prepare, "predict": predict}
+def pretrain_only(cfg: DictConfig, overrides: list[str] | None = None) -> TaskResult:
+    """``task=pretrain``: make (or find) the synthetic pre-training run that ``cfg`` (``bev.weights=synthetic``)
+    starts from, and nothing else; the result is that run's own training and evaluation, as ``train`` returns it.
+
+    Any job with ``bev.weights=synthetic`` makes it on first use; this task lets it be made once before a parallel
+    sweep, whose cells would otherwise each start training it (``topomask.harness.pretrain``)."""
+    return train(pretrain.pretraining_config(cfg), overrides)
+
+
+TASKS = {"train": train, "eval": evaluate, "prepare": prepare, "predict": predict, "pretrain": pretrain_only}

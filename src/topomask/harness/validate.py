@@ -18,7 +18,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from topomask.harness.resolvers import CONF_DIR, SWEEPS_DIR
 
-TASKS: Final[tuple[str, ...]] = ("train", "eval", "prepare", "predict")
+TASKS: Final[tuple[str, ...]] = ("train", "eval", "prepare", "predict", "pretrain")
 SPLITS: Final[tuple[str, ...]] = ("original", "near", "farA", "farB", "farC")
 RANGES: Final[tuple[str, ...]] = ("r50", "r100")
 OUTPUT_TYPES: Final[tuple[str, ...]] = ("bezier", "mask", "fusion")
@@ -34,6 +34,7 @@ TASK_GROUPS: Final[dict[str, tuple[str, ...]]] = {
     "prepare": ("data", "split", "range"),
     "eval": ("data", "split", "range", "output", "decode", "topology"),
     "train": ("data", "split", "range", "output", "decode", "topology", "trainer"),
+    "pretrain": ("data", "split", "range", "output", "decode", "topology", "trainer"),
     "predict": ("data", "split", "range", "output", "decode"),
 }
 PREDICT_PARTS: Final[tuple[str, ...]] = ("train", "val", "test")
@@ -139,8 +140,11 @@ def validate(cfg: DictConfig, choices: Mapping[str, str | None]) -> None:
     _check_in("task", cfg.get("task"), TASKS)
     task = cfg.task
     groups = list(TASK_GROUPS[task])
-    if task == "train":
+    if task in ("train", "pretrain"):
         groups += list(cfg.pipeline.get("requires") or [])
+    if task == "pretrain" and (cfg.get("bev") or {}).get("weights") != "synthetic":
+        raise ConfigError(f"task=pretrain makes the start of bev.weights=synthetic, but bev.weights="
+                          f"{(cfg.get('bev') or {}).get('weights')!r}: add bev.weights=synthetic")
     for group in groups:
         selected = choices.get(group)
         options = group_options(group)
