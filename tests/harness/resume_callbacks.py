@@ -1,12 +1,14 @@
 """Test-only Lightning callbacks for the exact-resume tests (tests/harness/test_resume_real.py), put into a real
 training run through the config's ``callbacks`` group, e.g.
 ``+callbacks.trace._target_=resume_callbacks.BatchTrace +callbacks.trace.path=trace.jsonl``
-(this folder on ``PYTHONPATH``). Callbacks are not training keys: adding them leaves the run's hash as it is."""
+(this folder on ``PYTHONPATH``; also the tracking test's killed run). Callbacks are not training keys: adding them
+leaves the run's hash as it is."""
 
 from __future__ import annotations
 
 import hashlib
 import json
+import time
 from pathlib import Path
 from typing import Any
 
@@ -52,3 +54,18 @@ class FailInStep(pl.Callback):
                                  optimizer: torch.optim.Optimizer) -> None:
         if trainer.global_step == self.step:
             raise RuntimeError(f"failure requested inside step {self.step}")
+
+
+class HoldAtStep(pl.Callback):
+    """At the start of optimisation step ``step`` (0-based), writes ``marker`` and sleeps ``seconds`` (default 600):
+    a test that waits for the marker kills the run at a known step, its checkpoints before it written, however
+    busy the machine (polling a running job's checkpoint could read it only after the last one)."""
+
+    def __init__(self, step: int, marker: str, seconds: float = 600.0) -> None:
+        self.step, self.marker, self.seconds = int(step), Path(marker), float(seconds)
+
+    def on_train_batch_start(self, trainer: pl.Trainer, pl_module: pl.LightningModule, batch: Any,
+                             batch_idx: int) -> None:
+        if trainer.global_step == self.step:
+            self.marker.write_text(str(self.step))
+            time.sleep(self.seconds)

@@ -28,6 +28,8 @@ from topomask.harness.lightning_setup import checkpoint_step
 from topomask.harness.records import RECORD_FILE
 from topomask.harness.tracking import MLFLOW_RUN_FILE, flat_metrics
 
+HERE = Path(__file__).resolve().parent
+
 mlflow = pytest.importorskip("mlflow", reason="the tracking extra: pip install -e '.[tracking]'")
 event_accumulator = pytest.importorskip("tensorboard.backend.event_processing.event_accumulator",
                                         reason="the tracking extra: pip install -e '.[tracking]'")
@@ -158,29 +160,31 @@ def _checkpoint_step(job_dir: Path) -> int | None:
 
 @pytest.mark.slow
 def test_a_sigkilled_and_resumed_training_continues_its_one_tracker_run(tmp_path: Path) -> None:
-    """Killed after its step-3 checkpoint, the job's rerun resumes from it: MLflow has the one run whose id the
-    first attempt wrote, its curves reach the last step (the steps re-run after the checkpoint appear twice in the
-    history), and TensorBoard has one folder, an event file per attempt, its steps continuing from the checkpoint."""
-    cache = tmp_path / "cache"
+    """Killed in step 5, after its step-3 checkpoint, the job's rerun resumes from it: MLflow has the one run whose
+    id the first attempt wrote, its curves reach the last step (the steps re-run after the checkpoint appear twice in
+    the history), and TensorBoard has one folder, an event file per attempt, its steps continuing from the
+    checkpoint. The first attempt holds at step 5 (``resume_callbacks.HoldAtStep``, not a training key) until it is
+    killed."""
+    cache, marker = tmp_path / "cache", tmp_path / "holding"
     args = ["data=synthetic_tiny", "trainer.max_steps=10", "checkpoint_every_n_steps=3",
             "trainer.log_every_n_steps=1", "logger=[mlflow,tensorboard]", "trainer.enable_progress_bar=false",
             "baselines.types=[]", "output=mask", "topology=v1.1"]
-    proc = subprocess.Popen([sys.executable, "-m", "topomask.run", *args], cwd=tmp_path, env=_env(tmp_path, cache),
+    hold = ["+callbacks.hold._target_=resume_callbacks.HoldAtStep", "+callbacks.hold.step=5",
+            f"+callbacks.hold.marker={marker}"]
+    env = {**_env(tmp_path, cache), "PYTHONPATH": os.pathsep.join([str(HERE), os.environ.get("PYTHONPATH", "")])}
+    proc = subprocess.Popen([sys.executable, "-m", "topomask.run", *args, *hold], cwd=tmp_path, env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     try:
         deadline = time.monotonic() + 300
-        while time.monotonic() < deadline and proc.poll() is None:
-            jobs = list((tmp_path / "runs" / "train").glob("*")) if (tmp_path / "runs" / "train").is_dir() else []
-            if jobs and (_checkpoint_step(jobs[0]) or 0) >= 3:
-                break
+        while time.monotonic() < deadline and proc.poll() is None and not marker.exists():
             time.sleep(0.2)
-        assert proc.poll() is None, "the job ended before it could be killed"
+        assert proc.poll() is None and marker.exists(), "the job ended (or never reached step 5) before the kill"
     finally:
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()
     (job,) = (tmp_path / "runs" / "train").iterdir()
     killed_at = _checkpoint_step(job)
-    assert killed_at is not None and killed_at < 10 and not (job / RECORD_FILE).exists()
+    assert killed_at == 3 and not (job / RECORD_FILE).exists()
     first_run = json.loads((job / "logs" / MLFLOW_RUN_FILE).read_text())["run_id"]
 
     stdout = _in_process(args, tmp_path, cache)
