@@ -16,7 +16,8 @@ One run is evaluated along the way, so a point at ``n`` steps has the learning r
 trained for ``n`` steps. "Training minutes" is the wall time of the optimisation steps on this
 machine (data loading included, evaluation excluded).
 
-Writes ``<out>/learning_curve.csv`` (one row per sensor x step x output) and
+Writes ``<out>/learning_curve.csv`` (one row per sensor x start x step x output; ``start`` is ``synthetic`` under
+``bev.weights=synthetic``, else ``random``) and
 ``<out>/learning_curve.png`` (DET_l, DET_l_ch, TOP_ll, OLS_l against steps and training minutes,
 baselines as horizontal lines), and prints the Markdown table.
 
@@ -24,11 +25,16 @@ Example::
 
     python benchmarks/learning_curve.py --steps 200 400 800 1200 --sensors camera camera_lidar \\
         --out docs/model
+
+``--combine DIR=START ...`` draws the curves of earlier runs' folders in one figure and table instead of training
+(``START`` names the start of a folder whose CSV has no ``start`` column), e.g. the same recipe from random weights
+and from the synthetic pre-training, run as two processes.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import time
 from pathlib import Path
 from typing import Any
@@ -145,6 +151,45 @@ def run_curve(overrides: list[str], steps: list[int], stride: int, baselines: bo
     return points.rows, baseline_rows(cfg, gt) if baselines else [], cfg
 
 
+def start_of(overrides: list[str]) -> str:
+    """``synthetic`` where the overrides start from the synthetic pre-training, else ``random``."""
+    return pretrain.SYNTHETIC_WEIGHTS if f"bev.weights={pretrain.SYNTHETIC_WEIGHTS}" in overrides else "random"
+
+
+def trained_curves(args: argparse.Namespace) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """One run per ``--sensors`` choice: the curve rows and the baseline rows."""
+    torch.set_num_threads(args.threads)
+    rows, bases = [], []
+    for sensor in args.sensors:
+        overrides = [f"sensor={sensor}", *args.set]
+        print(f"== {' '.join(overrides)}", flush=True)
+        curve, base, _ = run_curve(overrides, sorted(args.steps), args.val_stride, not args.no_baselines, args.schedule)
+        rows += [{"sensor": sensor, "start": start_of(overrides), **r} for r in curve]
+        bases += [{"sensor": sensor, **b} for b in base]
+    return pd.DataFrame(rows), pd.DataFrame(bases)
+
+
+def combined(folders: list[str]) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """The rows of earlier runs' ``DIR=START`` folders, one frame; the first folder's baselines that has any
+    (every run scores them on the same frames of the same config)."""
+    frames, bases = [], []
+    for item in folders:
+        folder, _, start = item.partition("=")
+        csv = Path(folder) / "learning_curve.csv"
+        if not csv.is_file():
+            raise SystemExit(f"--combine {item}: {csv} does not exist (a learning_curve.py --out folder)")
+        frame = pd.read_csv(csv)
+        if "start" not in frame:
+            if start not in ("random", pretrain.SYNTHETIC_WEIGHTS):
+                raise SystemExit(f"--combine {item}: {csv} has no start column; name it: {folder}=random or "
+                                 f"{folder}={pretrain.SYNTHETIC_WEIGHTS}")
+            frame.insert(1, "start", start)
+        frames.append(frame)
+        with contextlib.suppress(FileNotFoundError, pd.errors.EmptyDataError):  # --no-baselines: an empty file
+            bases.append(pd.read_csv(Path(folder) / "learning_curve_baselines.csv"))
+    return pd.concat(frames, ignore_index=True), bases[0] if bases else pd.DataFrame()
+
+
 def markdown(frame: pd.DataFrame) -> str:
     """A Markdown table of ``frame`` (pandas' ``to_markdown`` needs the optional ``tabulate``)."""
     lines = ["| " + " | ".join(map(str, frame.columns)) + " |", "|" + "---|" * len(frame.columns)]
@@ -160,18 +205,19 @@ def plot(frame: pd.DataFrame, baselines: pd.DataFrame, path: Path) -> None:
 
     fig, axes = plt.subplots(2, len(METRICS), figsize=(3.6 * len(METRICS), 7), squeeze=False)
     styles = {"bezier": "tab:blue", "mask": "tab:orange", "fusion": "tab:green"}
-    dashes = {"camera": "-", "camera_lidar": "--"}
+    curves = list(dict.fromkeys(zip(frame["sensor"], frame["start"])))  # one line style per sensor x start
+    dashes = dict(zip(curves, ("-", "--", "-.", ":")))
     base_colors = {"empty": "0.6", "constant": "tab:purple", "retrieval": "tab:red"}
     for row, x in enumerate(("step", "train_min")):
         for col, metric in enumerate(METRICS):
             ax = axes[row, col]
-            for (sensor, output), part in frame.groupby(["sensor", "output"], sort=False):
-                ax.plot(part[x], 100 * part[metric], dashes.get(sensor, ":"), marker="o", ms=3,
-                        color=styles[output], label=f"{output} ({sensor})")
+            for (sensor, start, output), part in frame.groupby(["sensor", "start", "output"], sort=False):
+                ax.plot(part[x], 100 * part[metric], dashes.get((sensor, start), ":"), marker="o", ms=3,
+                        color=styles[output], label=f"{output} ({sensor}, {start} start)")
             for _, base in (baselines.drop_duplicates("output") if len(baselines) else baselines).iterrows():
                 ax.axhline(100 * base[metric], color=base_colors[base["output"]], lw=1, ls=":",
                            label=f"{base['output']} baseline")
-            ax.set_xlabel("optimisation steps" if x == "step" else "training minutes (2 CPU cores)")
+            ax.set_xlabel("optimisation steps" if x == "step" else "training minutes (data loading included)")
             ax.set_title(f"{metric} (x100, held-out val)", fontsize=9)
             ax.grid(alpha=0.3)
     handles, labels = axes[0, 0].get_legend_handles_labels()
@@ -195,16 +241,14 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--no-baselines", action="store_true", help="skip the baselines (quick curves)")
     parser.add_argument("--out", type=Path, default=Path(".cache/learning_curve"))
+    parser.add_argument("--combine", nargs="+", default=None, metavar="DIR=START",
+                        help="draw earlier runs' folders together instead of training (START: the start of a folder "
+                             "whose CSV has no start column, random | synthetic)")
     args = parser.parse_args()
-    torch.set_num_threads(args.threads)
-    rows, bases = [], []
-    for sensor in args.sensors:
-        overrides = [f"sensor={sensor}", *args.set]
-        print(f"== {' '.join(overrides)}", flush=True)
-        curve, base, _ = run_curve(overrides, sorted(args.steps), args.val_stride, not args.no_baselines, args.schedule)
-        rows += [{"sensor": sensor, **r} for r in curve]
-        bases += [{"sensor": sensor, **b} for b in base]
-    frame, baselines = pd.DataFrame(rows), pd.DataFrame(bases)
+    if args.combine:
+        frame, baselines = combined(args.combine)
+    else:
+        frame, baselines = trained_curves(args)
     args.out.mkdir(parents=True, exist_ok=True)
     frame.to_csv(args.out / "learning_curve.csv", index=False, float_format="%.4f")
     baselines.to_csv(args.out / "learning_curve_baselines.csv", index=False, float_format="%.4f")
