@@ -151,11 +151,6 @@ def run_curve(overrides: list[str], steps: list[int], stride: int, baselines: bo
     return points.rows, baseline_rows(cfg, gt) if baselines else [], cfg
 
 
-def start_of(overrides: list[str]) -> str:
-    """``synthetic`` where the overrides start from the synthetic pre-training, else ``random``."""
-    return pretrain.SYNTHETIC_WEIGHTS if f"bev.weights={pretrain.SYNTHETIC_WEIGHTS}" in overrides else "random"
-
-
 def trained_curves(args: argparse.Namespace) -> tuple[pd.DataFrame, pd.DataFrame]:
     """One run per ``--sensors`` choice: the curve rows and the baseline rows."""
     torch.set_num_threads(args.threads)
@@ -163,8 +158,10 @@ def trained_curves(args: argparse.Namespace) -> tuple[pd.DataFrame, pd.DataFrame
     for sensor in args.sensors:
         overrides = [f"sensor={sensor}", *args.set]
         print(f"== {' '.join(overrides)}", flush=True)
-        curve, base, _ = run_curve(overrides, sorted(args.steps), args.val_stride, not args.no_baselines, args.schedule)
-        rows += [{"sensor": sensor, "start": start_of(overrides), **r} for r in curve]
+        curve, base, cfg = run_curve(overrides, sorted(args.steps), args.val_stride, not args.no_baselines,
+                                     args.schedule)
+        start = pretrain.SYNTHETIC_WEIGHTS if pretrain.wants_pretraining(cfg) else "random"
+        rows += [{"sensor": sensor, "start": start, **r} for r in curve]
         bases += [{"sensor": sensor, **b} for b in base]
     return pd.DataFrame(rows), pd.DataFrame(bases)
 

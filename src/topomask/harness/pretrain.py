@@ -21,11 +21,12 @@ model and traffic-element branch); a resumed fine-tune reads its own checkpoint 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import torch
 from omegaconf import DictConfig, OmegaConf
-from torch import nn
+
+if TYPE_CHECKING:
+    from torch import nn
 
 SYNTHETIC_WEIGHTS = "synthetic"
 
@@ -80,6 +81,8 @@ def load_pretrained(module: nn.Module, trained_dir: Path) -> dict[str, Any]:
     if not ckpt.is_file():
         raise FileNotFoundError(f"{ckpt}: the synthetic pre-training run has no checkpoint to start from; delete "
                                 f"{trained_dir} to pre-train it again")
+    import torch  # here, not at import: validation reads wants_pretraining before torch is loaded
+
     try:
         state = torch.load(ckpt, map_location="cpu", weights_only=True)["state_dict"]
     except Exception as err:  # truncated file, not a checkpoint, no state_dict

@@ -16,6 +16,7 @@ from hydra.core.override_parser.types import Override, ValueType
 from hydra.errors import HydraException
 from omegaconf import DictConfig, OmegaConf
 
+from topomask.harness.pretrain import SYNTHETIC_WEIGHTS, wants_pretraining
 from topomask.harness.resolvers import CONF_DIR, SWEEPS_DIR
 
 TASKS: Final[tuple[str, ...]] = ("train", "eval", "prepare", "predict", "pretrain")
@@ -30,11 +31,12 @@ REPRESENTATIONS: Final[tuple[str, ...]] = ("centerline", "lane_divider")
 # Config groups each task needs. The groups the model builders read are listed in
 # `pipeline.requires`; they are `optional` in run.yaml, so their absence is caught here instead of
 # silently composing nothing.
+_TRAINING_GROUPS: Final[tuple[str, ...]] = ("data", "split", "range", "output", "decode", "topology", "trainer")
 TASK_GROUPS: Final[dict[str, tuple[str, ...]]] = {
     "prepare": ("data", "split", "range"),
     "eval": ("data", "split", "range", "output", "decode", "topology"),
-    "train": ("data", "split", "range", "output", "decode", "topology", "trainer"),
-    "pretrain": ("data", "split", "range", "output", "decode", "topology", "trainer"),
+    "train": _TRAINING_GROUPS,
+    "pretrain": _TRAINING_GROUPS,  # the pre-training run is a training job
     "predict": ("data", "split", "range", "output", "decode"),
 }
 PREDICT_PARTS: Final[tuple[str, ...]] = ("train", "val", "test")
@@ -142,9 +144,9 @@ def validate(cfg: DictConfig, choices: Mapping[str, str | None]) -> None:
     groups = list(TASK_GROUPS[task])
     if task in ("train", "pretrain"):
         groups += list(cfg.pipeline.get("requires") or [])
-    if task == "pretrain" and (cfg.get("bev") or {}).get("weights") != "synthetic":
-        raise ConfigError(f"task=pretrain makes the start of bev.weights=synthetic, but bev.weights="
-                          f"{(cfg.get('bev') or {}).get('weights')!r}: add bev.weights=synthetic")
+    if task == "pretrain" and not wants_pretraining(cfg):
+        raise ConfigError(f"task=pretrain makes the start of bev.weights={SYNTHETIC_WEIGHTS}, but bev.weights="
+                          f"{(cfg.get('bev') or {}).get('weights')!r}: add bev.weights={SYNTHETIC_WEIGHTS}")
     for group in groups:
         selected = choices.get(group)
         options = group_options(group)
